@@ -1,0 +1,53 @@
+"""Viscous acceleration kernel (paper eq. 8/9 with harmonic interface viscosity)."""
+
+from __future__ import annotations
+
+import numba as nb
+
+
+@nb.njit(parallel=True, cache=True)
+def viscous_acceleration(offsets, j, f, vol, x, v, mu, rho, tr_a, n_fluid,
+                         wall_normal, wall_offset, wall_slip, d_floor, acc):
+    """``acc_i += (1/rho_i) 8/(2 + tr a_i) sum_j V_j mu_ij F_ij (v_i - v_j)``.
+
+    ``mu_ij = 2 mu_i mu_j / (mu_i + mu_j)``. For a wall neighbour ``j`` the velocity is the
+    mirror of ``v_i`` through the wall plane at ``j``'s depth:
+    ``v_i - v_j = (1 + d_j/d_i)(v_i - v_wall)`` (no-slip), normal part only for free slip.
+    """
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        sx = 0.0
+        sy = 0.0
+        mi = mu[i]
+        vix = v[i, 0]
+        viy = v[i, 1]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_fluid:
+                mj = mu[jj]
+                mij = 2.0 * mi * mj / (mi + mj) if mi + mj > 0.0 else 0.0
+                dvx = vix - v[jj, 0]
+                dvy = viy - v[jj, 1]
+            else:
+                mij = mi
+                nx = wall_normal[jj, 0]
+                ny = wall_normal[jj, 1]
+                di = nx * x[i, 0] + ny * x[i, 1] - wall_offset[jj]
+                dj = wall_offset[jj] - (nx * x[jj, 0] + ny * x[jj, 1])
+                di = max(di, d_floor)
+                beta = 1.0 + dj / di
+                ex = vix - v[jj, 0]
+                ey = viy - v[jj, 1]
+                en = ex * nx + ey * ny
+                if wall_slip[jj] == 0:
+                    dvx = beta * ex
+                    dvy = beta * ey
+                else:
+                    dvx = beta * en * nx
+                    dvy = beta * en * ny
+            c = vol[jj] * mij * f[k]
+            sx += c * dvx
+            sy += c * dvy
+        g = 8.0 / (2.0 + tr_a[i]) / rho[i]
+        acc[i, 0] += g * sx
+        acc[i, 1] += g * sy

@@ -1,0 +1,149 @@
+"""``shifting``: artificial particle displacement that keeps the distribution regular.
+
+Two laws:
+
+* ``kind="xu"`` (paper eq. 18, Xu et al. 2009):
+  ``dr_i = alpha r0_i^2 |v|max dt sum_j r_ij / |r_ij|^3``, ``alpha = 0.05``, with ``r0_i``
+  the mean distance from ``i`` to its neighbours (Xu's definition).
+* ``kind="fickian"`` (Lind et al. 2012): ``dr_i = -A h |v_i| dt grad C_i`` with the
+  concentration gradient ``grad C_i = sum_j V_j grad W_ij`` and ``A = 2``. Stronger where
+  the flow strains the distribution hard (stagnation points of Taylor-Green vortices).
+
+Both sum over all neighbours, walls included, which keeps particles off walls. A
+displacement is capped at ``max_fraction * dx`` so a disordered start cannot throw
+particles across cells.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from sphframe.hookspecs import hookimpl
+from sphframe.plugin import Plugin
+from sphframe.scene import check_number
+
+
+@nb.njit(parallel=True, cache=True)
+def shift_kernel(offsets, j, rx, ry, coef, cap, dr):
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        sx = 0.0
+        sy = 0.0
+        rsum = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            r2 = rx[k] * rx[k] + ry[k] * ry[k]
+            r = np.sqrt(r2)
+            inv3 = 1.0 / (r2 * r)
+            sx += rx[k] * inv3
+            sy += ry[k] * inv3
+            rsum += r
+        cnt = offsets[i + 1] - offsets[i]
+        r0 = rsum / cnt if cnt > 0 else 0.0
+        sx *= coef * r0 * r0
+        sy *= coef * r0 * r0
+        m = np.sqrt(sx * sx + sy * sy)
+        if m > cap:
+            sx *= cap / m
+            sy *= cap / m
+        dr[i, 0] += sx
+        dr[i, 1] += sy
+
+
+@nb.njit(parallel=True, cache=True)
+def fickian_kernel(offsets, j, rx, ry, f, vol, v, coef, cap, dr):
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        gx = 0.0
+        gy = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            c = vol[j[k]] * f[k]
+            gx += c * rx[k]
+            gy += c * ry[k]
+        s = -coef * np.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
+        sx = s * gx
+        sy = s * gy
+        m = np.sqrt(sx * sx + sy * sy)
+        if m > cap:
+            sx *= cap / m
+            sy *= cap / m
+        dr[i, 0] += sx
+        dr[i, 1] += sy
+
+
+@nb.njit(parallel=True, cache=True)
+def correct_field(offsets, j, rx, ry, f, vol, binv, v, dr, out):
+    """``out_i = v_i + (dr_i . grad) v_i``: the field carried to the shifted position."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        gxx = 0.0
+        gxy = 0.0
+        gyx = 0.0
+        gyy = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            c = vol[jj] * f[k]
+            du = c * (v[jj, 0] - v[i, 0])
+            dv = c * (v[jj, 1] - v[i, 1])
+            gxx += du * rx[k]
+            gxy += du * ry[k]
+            gyx += dv * rx[k]
+            gyy += dv * ry[k]
+        # grad v = G B; (grad v) . dr
+        ux = (gxx * binv[i, 0, 0] + gxy * binv[i, 1, 0]) * dr[i, 0] + \
+             (gxx * binv[i, 0, 1] + gxy * binv[i, 1, 1]) * dr[i, 1]
+        uy = (gyx * binv[i, 0, 0] + gyy * binv[i, 1, 0]) * dr[i, 0] + \
+             (gyx * binv[i, 0, 1] + gyy * binv[i, 1, 1]) * dr[i, 1]
+        out[i, 0] = ux
+        out[i, 1] = uy
+
+
+class Shifting(Plugin):
+    """Particle shifting.
+
+    ``kind``: ``"xu"`` (paper, default) or ``"fickian"``; ``alpha`` in (0, 0.5] (Xu's
+    coefficient, paper 0.05); ``A`` in (0, 10] (Fickian coefficient, default 2);
+    ``max_fraction`` in (0, 1]: cap of one displacement in units of ``dx``.
+    """
+
+    name = "shifting"
+
+    def __init__(self, kind="xu", alpha=0.05, A=2.0, max_fraction=0.2, correct_velocity=False):
+        self.correct_velocity = bool(correct_velocity)
+        if kind not in ("xu", "fickian"):
+            raise ValueError(f"shifting: kind must be 'xu' or 'fickian', got {kind!r}")
+        self.kind = kind
+        self.alpha = check_number("shifting", "alpha", alpha, lo=0.0, hi=0.5, lo_open=True)
+        self.A = check_number("shifting", "A", A, lo=0.0, hi=10.0, lo_open=True)
+        self.max_fraction = check_number("shifting", "max_fraction", max_fraction, lo=0.0,
+                                         hi=1.0, lo_open=True)
+
+    def params(self):
+        out = {"kind": self.kind, "max_fraction": self.max_fraction,
+               "correct_velocity": self.correct_velocity}
+        out.update({"alpha": self.alpha} if self.kind == "xu" else {"A": self.A})
+        return out
+
+    @hookimpl
+    def sph_displacement(self, state, nbrs, dt, dr):
+        self._displace(state, nbrs, dt, dr)
+        if self.correct_velocity:
+            nf = state.n_fluid
+            dv = np.empty((nf, 2))
+            correct_field(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
+                          state.info["b_all"], state.v, dr, dv)
+            state.v[:nf] += dv
+
+    def _displace(self, state, nbrs, dt, dr):
+        nf = state.n_fluid
+        cap = self.max_fraction * state.dx
+        if self.kind == "fickian":
+            fickian_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state.v,
+                           self.A * state.h * dt, cap, dr)
+            return
+        v = state.v[:nf]
+        vmax = float(np.sqrt((v * v).sum(axis=1).max())) if nf else 0.0
+        if vmax == 0.0:
+            return
+        coef = self.alpha * vmax * dt
+        shift_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, coef, cap, dr)

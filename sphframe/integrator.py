@@ -1,0 +1,409 @@
+"""The ISPH projection step (paper eq. 18-23) and the run loop.
+
+One step, all at the positions ``x^n`` (one neighbour search per step):
+
+1. neighbours, number density ``psi`` and volumes ``V = 1/psi``, correction tensors;
+2. plugins' auxiliary fields, then forces into ``acc`` (accelerations);
+3. ``dt`` from CFL and the plugins' limits; predictor ``v* = v^n + dt acc`` (eq. 19);
+4. pressure Poisson equation ``div(grad p / rho) = div v* / dt`` (eq. 21), symmetric
+   M-matrix, AMG-preconditioned CG, warm-started;
+5. corrector ``v^{n+1} = v* - dt grad p / rho`` (eq. 22);
+6. ``x^{n+1} = x^n + dt (v^n + v^{n+1})/2 + dr`` with shifting ``dr`` (eq. 18, 23).
+
+The paper advances ``psi`` with eq. 20; here it is recomputed from positions each step,
+which is the same quantity without accumulated drift.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+
+import numpy as np
+
+from . import registry
+from .geometry import SIDE_AXIS, lattice, wall_layers
+from .hookspecs import hookimpl
+from .kernel import SUPPORT, kernel_values, w0
+from .neighbours import Neighbours, Space
+from .operators import correction_tensors, number_density
+from .poisson import AMGSolver, assemble, flux_divergence, pressure_acceleration
+from .state import CORE_FIELDS, ParticleState
+from .timestep import choose_dt
+
+log = logging.getLogger("sphframe")
+
+DIAGNOSTIC_META = {
+    "kinetic_energy": ("J m-1", "kinetic energy per unit depth"),
+    "max_speed": ("m s-1", "largest fluid particle speed"),
+    "ppe_iterations": ("1", "CG iterations of the last pressure solve"),
+    "ppe_residual": ("1", "relative residual of the last pressure solve"),
+    "mean_abs_divergence": ("s-1", "mean |div v| after the projection"),
+}
+
+
+class _Core:
+    """The core's default hook implementations (registered first, so called last)."""
+
+    @hookimpl(trylast=True)
+    def sph_space(self, scene):
+        return {"period": (0.0, 0.0)}
+
+
+def lattice_volume(dx: float, h: float) -> float:
+    """``1/psi`` on a full square lattice of spacing ``dx``: the volume of wall particles."""
+    m = int(math.ceil(SUPPORT * h / dx)) + 1
+    ix, iy = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    r = np.hypot(ix, iy).ravel() * dx
+    r = r[r > 0]
+    w, _ = kernel_values(r, h)
+    return 1.0 / (w0(h) + w.sum())
+
+
+class Simulation:
+    """A run of a :class:`~sphframe.scene.Scene`.
+
+    Builds a fresh pluggy manager with the core and exactly the scene's plugins, allocates
+    the fields they declare, and advances the projection step.
+    """
+
+    resort_every = 20
+
+    def __init__(self, scene, *, threads: int | None = None):
+        import numba
+
+        if threads is not None:
+            numba.set_num_threads(int(threads))
+        self.scene = scene
+        self.pm = registry.build_manager(scene.plugins, core=_Core())
+        hook = self.pm.hook
+        dx, h = scene.dx, scene.h
+        period = np.asarray(hook.sph_space(scene=scene)["period"], dtype=float)
+
+        xf = lattice(scene.domain, dx)
+        phase = self._phases(xf)
+        blocks = [b for b in hook.sph_boundary_particles(scene=scene, dx=dx, h=h) if b]
+        xb = np.concatenate([b["x"] for b in blocks]) if blocks else np.zeros((0, 2))
+        vb = np.concatenate([b["v"] for b in blocks]) if blocks else np.zeros((0, 2))
+
+        st = ParticleState(n_fluid=xf.shape[0], n_boundary=xb.shape[0], dx=dx, h=h)
+        for spec in CORE_FIELDS:
+            st.allocate(spec)
+        for specs in hook.sph_declare_fields(scene=scene):
+            for spec in specs or ():
+                st.allocate(spec)
+        self._check_requires(st)
+        nf = st.n_fluid
+        st.ids = np.arange(nf)
+        st.x[:nf] = xf
+        st.x[nf:] = xb
+        st.v[nf:] = vb
+        st.phase[:nf] = phase
+        st.phase[nf:] = -1
+        start = nf
+        for b in blocks:
+            m = b["x"].shape[0]
+            for name, values in (b.get("fields") or {}).items():
+                st[name][start:start + m] = values
+            start += m
+        rho = np.array([f.rho for f in scene.fluids])
+        st.rho[:nf] = rho[phase]
+        st.rho[nf:] = rho.max()
+        if scene.initial_velocity is not None:
+            v0 = np.asarray(scene.initial_velocity(xf.copy()), dtype=float)
+            if v0.shape != (nf, 2) or not np.all(np.isfinite(v0)):
+                raise ValueError(f"Scene: initial_velocity must return finite values of shape "
+                                 f"({nf}, 2), got {v0.shape}")
+            st.v[:nf] = v0
+        st.vol[nf:] = lattice_volume(dx, h)
+        self.state = st
+
+        margin = (wall_layers(h, dx) + 2) * dx
+        lo = scene.domain.lo.copy()
+        hi = scene.domain.hi.copy()
+        for k in range(2):
+            if period[k] == 0.0:
+                lo[k] -= margin
+                hi[k] += margin
+        self.space = Space(lo=lo, hi=hi, period=period)
+        self.nbrs = Neighbours(self.space, h)
+        self._sort()
+        st.info["b_all"] = np.zeros((nf, 2, 2))
+        st.info["b_fluid"] = np.zeros((nf, 2, 2))
+        st.info["tr_a"] = np.zeros(nf)
+        self._psi = np.zeros(nf)
+        self._w0 = w0(h)
+        self._vold = np.zeros((nf, 2))
+        self._xold = np.zeros((nf, 2))
+        self._div = np.zeros(nf)
+        self._ap = np.zeros((nf, 2))
+        self.ppe = AMGSolver("pressure", rtol=scene.meta.get("ppe_rtol", 1e-8))
+        self.timers = {"neighbours": 0.0, "geometry": 0.0, "auxiliary": 0.0, "forces": 0.0,
+                       "ppe_assemble": 0.0, "ppe_solve": 0.0, "update": 0.0, "output": 0.0}
+        hook.sph_configure(scene=scene, state=st)
+        self._ref_mask_side = scene.pressure_reference
+        self._geometry()
+        self._fresh = True
+
+    # ---- construction helpers -------------------------------------------------------
+    def _phases(self, x):
+        fl = self.scene.fluids
+        bulk = next(k for k, f in enumerate(fl) if f.region is None)
+        phase = np.full(x.shape[0], bulk, dtype=np.int64)
+        for k, f in enumerate(fl):
+            if f.region is not None:
+                phase[f.region.contains(x)] = k
+        for k, f in enumerate(fl):
+            if not np.any(phase == k):
+                raise ValueError(f"Fluid '{f.name}': its region holds no particle at dx = "
+                                 f"{self.scene.dx:g}; enlarge the region or refine dx")
+        return phase
+
+    def _check_requires(self, st):
+        for p in self.scene.plugins:
+            for f in getattr(p, "requires", ()):
+                if not st.has(f):
+                    raise ValueError(f"plugin '{registry.plugin_name(p)}' requires field '{f}', "
+                                     f"which no plugin of the scene declares")
+
+    def saved_fields(self) -> list[str]:
+        return [n for n, s in self.state.specs.items() if s.saved]
+
+    def plugin_attrs(self) -> dict:
+        out = {}
+        for d in self.pm.hook.sph_history_attrs(scene=self.scene):
+            out.update(d or {})
+        return out
+
+    def scene_attrs(self) -> dict:
+        sc = self.scene
+        return {
+            "name": sc.name, "dx": sc.dx, "h": sc.h, "cfl": sc.cfl,
+            "domain": {"origin": list(sc.domain.origin), "width": sc.domain.width,
+                       "height": sc.domain.height},
+            "fluids": [{"name": f.name, "rho": f.rho, "mu": f.mu, "eps": f.eps,
+                        "sigma": f.sigma, "region": repr(f.region)} for f in sc.fluids],
+            "pressure_reference": sc.pressure_reference, "meta": sc.meta,
+        }
+
+    def diagnostic_meta(self, key):
+        if key in DIAGNOSTIC_META:
+            return DIAGNOSTIC_META[key]
+        return self._diag_meta.get(key, ("1", key.replace("_", " ")))
+
+    # ---- the step ---------------------------------------------------------------------
+    def _sort(self):
+        st = self.state
+        perm = self.nbrs.sort_order(st.x[: st.n_fluid])
+        st.reorder_fluid(perm)
+
+    def _geometry(self):
+        st = self.state
+        nf = st.n_fluid
+        t0 = time.perf_counter()
+        nb = self.nbrs.build(st.x, nf)
+        t1 = time.perf_counter()
+        number_density(nb.offsets, nb.j, nb.w, self._w0, self._psi)
+        st.vol[:nf] = 1.0 / self._psi
+        correction_tensors(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, nf,
+                           st.info["b_all"], st.info["b_fluid"], st.info["tr_a"])
+        t2 = time.perf_counter()
+        self.timers["neighbours"] += t1 - t0
+        self.timers["geometry"] += t2 - t1
+        return nb
+
+    def step(self) -> None:
+        """Advance one time step."""
+        st = self.state
+        hook = self.pm.hook
+        nf = st.n_fluid
+        if st.step > 0 and st.step % self.resort_every == 0:
+            self._sort()
+            self.ppe.invalidate()
+            self._fresh = False
+        nb = self.nbrs if self._fresh else self._geometry()
+        self._fresh = False
+        t0 = time.perf_counter()
+        hook.sph_auxiliary(state=st, nbrs=nb)
+        t1 = time.perf_counter()
+        acc = st.acc[:nf]
+        acc[:] = 0.0
+        hook.sph_forces(state=st, nbrs=nb, acc=acc)
+        t2 = time.perf_counter()
+        dt, reason = choose_dt(st, self.scene.cfl, hook.sph_dt_limit(state=st),
+                               self.scene.dt_max, acc)
+        if self._t_stop is not None and st.t + dt > self._t_stop - 1e-12 * max(dt, 1.0):
+            dt = self._t_stop - st.t
+            reason = "output time"
+        st.dt, st.dt_reason = dt, reason
+        v = st.v
+        self._vold[:] = v[:nf]
+        v[:nf] += dt * acc
+        # shifting from the x^n distribution, then the intermediate positions (eq. 18)
+        dr = st.dr[:nf]
+        dr[:] = 0.0
+        hook.sph_displacement(state=st, nbrs=nb, dt=dt, dr=dr)
+        self._xold[:] = st.x[:nf]
+        st.x[:nf] += dt * self._vold + dr
+        self.space.wrap(st.x[:nf])
+        # pressure projection at x* (eq. 21-22)
+        t3a = time.perf_counter()
+        nb = self._geometry()
+        t3b = time.perf_counter()
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
+        a, _ = assemble(nb, st.vol, 1.0 / st.rho, nf, pin=0)
+        rhs = -st.vol[:nf] * self._div / dt
+        t3 = time.perf_counter()
+        p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
+        st.p[:nf] = p - self._gauge(p)
+        t4 = time.perf_counter()
+        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.rho, st.p,
+                              st.info["b_fluid"], nf, self._ap)
+        v[:nf] += dt * self._ap
+        # final positions (eq. 23)
+        st.x[:nf] = self._xold + 0.5 * dt * (self._vold + v[:nf]) + dr
+        self.space.wrap(st.x[:nf])
+        st.t += dt
+        st.step += 1
+        hook.sph_after_step(state=st, nbrs=nb)
+        t5 = time.perf_counter()
+        self.timers["auxiliary"] += t1 - t0
+        self.timers["forces"] += t2 - t1
+        self.timers["ppe_assemble"] += (t3a - t2) + (t3 - t3b)
+        self.timers["ppe_solve"] += t4 - t3
+        self.timers["update"] += t5 - t4
+
+    def _gauge(self, p):
+        st = self.state
+        nf = st.n_fluid
+        side = self._ref_mask_side
+        if side is None:
+            vol = st.vol[:nf]
+            return float((vol * p).sum() / vol.sum())
+        axis, sign = SIDE_AXIS[side]
+        d = self.scene.domain
+        plane = d.hi[axis] if sign > 0 else d.lo[axis]
+        sel = np.abs(st.x[:nf, axis] - plane) < st.dx
+        if not np.any(sel):
+            sel = np.abs(st.x[:nf, axis] - plane) < 3 * st.dx
+        return float(p[sel].mean()) if np.any(sel) else 0.0
+
+    # ---- diagnostics and the run loop -------------------------------------------------
+    def diagnostics(self) -> dict:
+        st = self.state
+        nf = st.n_fluid
+        v = st.v[:nf]
+        sp2 = (v * v).sum(axis=1)
+        mass = st.rho[:nf] * st.vol[:nf]
+        out = {
+            "kinetic_energy": 0.5 * float((mass * sp2).sum()),
+            "max_speed": math.sqrt(float(sp2.max())),
+            "ppe_iterations": float(self.ppe.stats["last_iterations"]),
+            "ppe_residual": float(self.ppe.stats["last_residual"]),
+        }
+        self._diag_meta = getattr(self, "_diag_meta", {})
+        for d in self.pm.hook.sph_diagnostics(state=st, nbrs=self.nbrs):
+            for k, val in (d or {}).items():
+                if isinstance(val, tuple):
+                    val, unit, long_name = val
+                    self._diag_meta[k] = (unit, long_name)
+                out[k] = float(val)
+        return out
+
+    _t_stop = None
+
+    def run(self, t_end: float, output_every: float | None = None, out=None,
+            progress: bool | None = None, max_steps: int | None = None):
+        """Advance to ``t_end`` (s), recording every ``output_every`` (s) and at the end.
+
+        Writes the history to ``out`` (netCDF) as the run goes when given, and returns it
+        as an :class:`xarray.Dataset` (in memory).
+        """
+        from .history import HistoryWriter, open_history
+
+        t_end = float(t_end)
+        if not (t_end > self.state.t and math.isfinite(t_end)):
+            raise ValueError(f"run: t_end = {t_end!r} must be finite and after the current time "
+                             f"{self.state.t:g} (t_end > 0 for a new run)")
+        if output_every is None:
+            output_every = t_end - self.state.t
+        if not (output_every > 0 and math.isfinite(output_every)):
+            raise ValueError(f"run: output_every = {output_every!r} must be a positive time (s)")
+        if max_steps is not None and max_steps < 1:
+            raise ValueError(f"run: max_steps = {max_steps!r} must be >= 1")
+        tmp = None
+        if out is None:
+            import tempfile
+
+            fd, tmp = tempfile.mkstemp(suffix=".nc", prefix="sphframe-")
+            os.close(fd)
+            out = tmp
+        writer = HistoryWriter(out, self)
+        self.out_path = os.fspath(out)
+        bar = _Progress(t_end, progress)
+        try:
+            t0 = time.perf_counter()
+            writer.write(self.diagnostics())
+            self.timers["output"] += time.perf_counter() - t0
+            n_out = 1
+            steps = 0
+            t_start = self.state.t
+            while self.state.t < t_end * (1 - 1e-12):
+                next_out = min(t_start + n_out * output_every, t_end)
+                self._t_stop = next_out
+                while self.state.t < next_out * (1 - 1e-12):
+                    self.step()
+                    steps += 1
+                    bar.update(self.state)
+                    if max_steps is not None and steps >= max_steps:
+                        break
+                t0 = time.perf_counter()
+                writer.write(self.diagnostics())
+                self.timers["output"] += time.perf_counter() - t0
+                n_out += 1
+                if max_steps is not None and steps >= max_steps:
+                    break
+        finally:
+            self._t_stop = None
+            bar.close()
+            writer.close()
+        ds = open_history(out).load()
+        ds.close()
+        if tmp is not None:
+            os.unlink(tmp)
+        return ds
+
+
+class _Progress:
+    """A tqdm bar on a terminal, silent otherwise."""
+
+    def __init__(self, t_end, enabled):
+        import sys
+
+        if enabled is None:
+            enabled = sys.stderr.isatty()
+        self.bar = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=t_end, unit="s(sim)", dynamic_ncols=True,
+                                bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s [{elapsed}<"
+                                           "{remaining}] {postfix}")
+            except ImportError:
+                self.bar = None
+        self._last = 0.0
+
+    def update(self, st):
+        if self.bar is None:
+            return
+        self.bar.update(st.t - self._last)
+        self._last = st.t
+        if st.step % 10 == 0:
+            self.bar.set_postfix_str(f"step {st.step} dt {st.dt:.3g} ({st.dt_reason})")
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()

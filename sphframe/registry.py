@@ -1,0 +1,138 @@
+"""Per-simulation plugin managers: built-in plugins by name, third parties by entry point.
+
+Nothing here is a process-wide PluginManager: :func:`build_manager` makes a fresh one for
+each scene/simulation holding the core and exactly the plugins the scene names.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import entry_points
+
+import pluggy
+
+from . import hookspecs
+from .hookspecs import PROJECT
+
+ENTRY_POINT_GROUP = "sphframe.plugins"
+
+#: name -> "module:Class" of the plugins shipped with sphframe
+BUILTINS = {
+    "viscosity": "sphframe.plugins.viscosity:Viscosity",
+    "gravity": "sphframe.plugins.gravity:Gravity",
+    "walls": "sphframe.plugins.walls:Walls",
+    "periodic": "sphframe.plugins.periodic:Periodic",
+    "shifting": "sphframe.plugins.shifting:Shifting",
+}
+
+_EXTRA: dict[str, object] = {}
+
+
+def register_plugin(name: str, factory) -> None:
+    """Make ``factory`` (a plugin class or a callable returning a plugin) known by ``name``.
+
+    This is the public API for plugins that are not installed as an entry point (a plugin
+    defined in a notebook or a test); installed packages use the entry-point group
+    ``sphframe.plugins`` instead.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError("plugin name must be a non-empty string")
+    _EXTRA[name] = factory
+
+
+def unregister_plugin(name: str) -> None:
+    _EXTRA.pop(name, None)
+
+
+def _entry_points() -> dict:
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def known_plugins() -> list[str]:
+    """Every plugin name a scene can use: built-ins, registered and installed ones."""
+    return sorted(set(BUILTINS) | set(_EXTRA) | set(_entry_points()))
+
+
+def _load_factory(name: str):
+    if name in _EXTRA:
+        return _EXTRA[name]
+    if name in BUILTINS:
+        mod, _, attr = BUILTINS[name].partition(":")
+        return getattr(importlib.import_module(mod), attr)
+    eps = _entry_points()
+    if name in eps:
+        return eps[name].load()
+    raise ValueError(f"unknown plugin '{name}'; known plugins: {', '.join(known_plugins())}")
+
+
+def resolve(spec):
+    """Turn a scene entry (a name, a plugin class or a plugin instance) into an instance."""
+    if isinstance(spec, str):
+        factory = _load_factory(spec)
+        return factory() if callable(factory) else factory
+    if isinstance(spec, type):
+        return spec()
+    if spec is None:
+        raise ValueError("None is not a plugin; remove it from the scene's lists")
+    return spec
+
+
+def plugin_name(plugin) -> str:
+    return getattr(plugin, "name", None) or type(plugin).__name__.lower()
+
+
+def order_plugins(plugins: list) -> list:
+    """Order plugins so that each runs after the providers of the fields it requires.
+
+    Raises on a cycle and when two plugins provide the same field.
+    """
+    providers: dict[str, object] = {}
+    for p in plugins:
+        for f in getattr(p, "provides", ()):
+            if f in providers and providers[f] is not p:
+                raise ValueError(f"field '{f}' is provided by both '{plugin_name(providers[f])}' "
+                                 f"and '{plugin_name(p)}'")
+            providers[f] = p
+    ordered: list = []
+    state: dict[int, int] = {}
+
+    def visit(p, chain):
+        key = id(p)
+        if state.get(key) == 2:
+            return
+        if state.get(key) == 1:
+            names = " -> ".join(plugin_name(q) for q in (*chain, p))
+            raise ValueError(f"plugins depend on each other in a cycle: {names}")
+        state[key] = 1
+        for f in getattr(p, "requires", ()):
+            q = providers.get(f)
+            if q is not None and q is not p:
+                visit(q, (*chain, p))
+        state[key] = 2
+        ordered.append(p)
+
+    for p in plugins:
+        visit(p, ())
+    return ordered
+
+
+def build_manager(plugins: list, core=None) -> pluggy.PluginManager:
+    """A fresh manager with the core default plugin and the given plugins.
+
+    pluggy calls implementations last-registered-first, so plugins are registered in
+    reverse dependency order: providers' hooks then run before their consumers'.
+    """
+    pm = pluggy.PluginManager(PROJECT)
+    pm.add_hookspecs(hookspecs)
+    if core is not None:
+        pm.register(core, name="core")
+    ordered = order_plugins(plugins)
+    used: set[str] = set()
+    for p in reversed(ordered):
+        name = plugin_name(p)
+        if name in used:
+            raise ValueError(f"plugin '{name}' appears twice in the scene")
+        used.add(name)
+        pm.register(p, name=name)
+    pm.check_pending()
+    return pm

@@ -1,0 +1,208 @@
+"""What is simulated: domain, fluids, physics, boundaries. Validated at construction."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import registry
+from .geometry import SIDES, Box, Shape, lattice_counts
+from .kernel import H_FACTOR
+
+MIN_PARTICLES_ACROSS = 8
+
+
+def check_number(owner: str, name: str, value, *, lo=None, hi=None, lo_open=False,
+                 allow_none=False):
+    """Raise ``ValueError`` naming ``owner.name``, its value and the allowed range."""
+    if value is None and allow_none:
+        return value
+    rng = _range_text(lo, hi, lo_open)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be a number {rng}, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{owner}: {name} must be finite {rng}, got {value!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ValueError(f"{owner}: {name} = {value!r} is out of range {rng}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{owner}: {name} = {value!r} is out of range {rng}")
+    return v
+
+
+def _range_text(lo, hi, lo_open):
+    left = "(" if lo_open else "["
+    a = "-inf" if lo is None else f"{lo:g}"
+    b = "inf" if hi is None else f"{hi:g}"
+    return f"{left}{a}, {b}{']' if hi is not None else ')'}"
+
+
+@dataclass
+class Fluid:
+    """One phase: its material properties and the region it fills initially.
+
+    ``rho`` density (kg m-3, > 0), ``mu`` dynamic viscosity (Pa s, >= 0), ``region`` a
+    :class:`~sphframe.geometry.Shape` or None for the fluid that fills whatever the other
+    fluids leave (exactly one fluid has ``region=None``). ``eps`` permittivity (F m-1) and
+    ``sigma`` conductivity (S m-1) are read by the ``ehd`` plugin.
+    """
+
+    name: str
+    rho: float
+    mu: float = 0.0
+    region: Shape | None = None
+    eps: float | None = None
+    sigma: float | None = None
+
+    def __post_init__(self):
+        owner = f"Fluid '{self.name}'"
+        self.rho = check_number(owner, "rho", self.rho, lo=0.0, lo_open=True)
+        self.mu = check_number(owner, "mu", self.mu, lo=0.0)
+        self.eps = check_number(owner, "eps", self.eps, lo=0.0, lo_open=True, allow_none=True)
+        self.sigma = check_number(owner, "sigma", self.sigma, lo=0.0, lo_open=True,
+                                  allow_none=True)
+        if self.region is not None and not isinstance(self.region, Shape):
+            raise ValueError(f"{owner}: region must be a Shape (Box, Circle, Ellipse, ~shape) "
+                             f"or None, got {type(self.region).__name__}")
+
+
+@dataclass
+class Scene:
+    """A complete description of a run.
+
+    Parameters
+    ----------
+    domain : Box
+        The fluid domain.
+    dx : float
+        Initial particle spacing (m); at least 8 particles across each side.
+    fluids : list of Fluid
+        The phases; their ``region`` decides which particles they own.
+    physics : list
+        Plugins by name (``"viscosity"``) or as configured instances
+        (``Gravity(g=(0, -9.81))``).
+    boundaries : list
+        Boundary plugins; every side of the domain must be claimed exactly once
+        (``Walls(...)``, ``Periodic("x")``).
+    shifting : bool or plugin
+        Particle shifting (paper eq. 18, alpha = 0.05), on by default.
+    initial_velocity : callable, optional
+        ``f(x) -> v`` on the (n, 2) array of fluid positions.
+    pressure_reference : str, optional
+        A side whose adjacent fluid layer sets the pressure zero. A closed or periodic box
+        fixes pressure only up to a constant; this is the gauge (the paper's "Dirichlet
+        pressure at the top"). None: zero volume-weighted mean.
+    cfl : float
+        Courant number in ``dt = cfl h / |v|max`` (paper: 0.25), in (0, 1].
+    dt_max : float, optional
+        Upper bound on the time step (s).
+    """
+
+    domain: Box
+    dx: float
+    fluids: list
+    physics: list = field(default_factory=list)
+    boundaries: list = field(default_factory=list)
+    shifting: object = True
+    initial_velocity: Callable | None = None
+    pressure_reference: str | None = None
+    cfl: float = 0.25
+    dt_max: float | None = None
+    name: str = "scene"
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.domain, Box):
+            raise ValueError(f"Scene: domain must be a Box, got {type(self.domain).__name__}")
+        self.dx = check_number("Scene", "dx", self.dx, lo=0.0, lo_open=True)
+        nx, ny = lattice_counts(self.domain, self.dx)
+        if min(nx, ny) < MIN_PARTICLES_ACROSS:
+            raise ValueError(
+                f"Scene: dx = {self.dx:g} leaves {nx} x {ny} particles; at least "
+                f"{MIN_PARTICLES_ACROSS} across each side are needed "
+                f"(dx <= {min(self.domain.width, self.domain.height) / MIN_PARTICLES_ACROSS:g})")
+        self.cfl = check_number("Scene", "cfl", self.cfl, lo=0.0, hi=1.0, lo_open=True)
+        self.dt_max = check_number("Scene", "dt_max", self.dt_max, lo=0.0, lo_open=True,
+                                   allow_none=True)
+        self._check_fluids()
+        if self.pressure_reference is not None and self.pressure_reference not in SIDES:
+            raise ValueError(f"Scene: pressure_reference must be one of {SIDES} or None, got "
+                             f"{self.pressure_reference!r}")
+        if self.initial_velocity is not None and not callable(self.initial_velocity):
+            raise ValueError("Scene: initial_velocity must be a function f(x) -> v")
+        self.plugins = self._resolve_plugins()
+        self._check_sides()
+        pm = registry.build_manager(self.plugins)
+        pm.hook.sph_validate(scene=self)
+
+    @property
+    def h(self) -> float:
+        return H_FACTOR * self.dx
+
+    @property
+    def counts(self) -> tuple[int, int]:
+        return lattice_counts(self.domain, self.dx)
+
+    def _check_fluids(self):
+        if not self.fluids:
+            raise ValueError("Scene: fluids is empty; give at least one Fluid")
+        names = [f.name for f in self.fluids]
+        if len(set(names)) != len(names):
+            raise ValueError(f"Scene: fluid names must be unique, got {names}")
+        bulk = [f.name for f in self.fluids if f.region is None]
+        if len(bulk) != 1:
+            raise ValueError(f"Scene: exactly one fluid must have region=None (the one filling "
+                             f"the rest of the domain); got {len(bulk)}: {bulk}")
+        lo, hi = self.domain.lo, self.domain.hi
+        for f in self.fluids:
+            if f.region is None:
+                continue
+            b = f.region.bounds()
+            if b is not None and (np.any(b[1] <= lo) or np.any(b[0] >= hi)):
+                raise ValueError(f"Fluid '{f.name}': region {f.region} lies outside the domain "
+                                 f"[{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}]")
+            if b is not None and (np.any(b[0] < lo - 1e-12) or np.any(b[1] > hi + 1e-12)):
+                raise ValueError(f"Fluid '{f.name}': region {f.region} reaches outside the domain "
+                                 f"[{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}]")
+
+    def _resolve_plugins(self):
+        plugins = [registry.resolve(p) for p in self.physics]
+        plugins += [registry.resolve(p) for p in self.boundaries]
+        names = [registry.plugin_name(p) for p in plugins]
+        if self.shifting is True:
+            if "shifting" not in names:
+                plugins.append(registry.resolve("shifting"))
+        elif self.shifting not in (False, None):
+            plugins.append(registry.resolve(self.shifting))
+        return plugins
+
+    def _check_sides(self):
+        owner: dict[str, str] = {}
+        for p in self.plugins:
+            sides = getattr(p, "sides", None)
+            if sides is None:
+                continue
+            for s in sides():
+                if s in owner:
+                    raise ValueError(f"Scene: side '{s}' has two boundary conditions: "
+                                     f"{owner[s]} and {registry.plugin_name(p)}")
+                owner[s] = registry.plugin_name(p)
+        missing = [s for s in SIDES if s not in owner]
+        if missing:
+            raise ValueError(f"Scene: no boundary condition on side(s) {missing}; add "
+                             f"Walls(...) for them or Periodic('x'/'y')")
+
+    def plugin(self, name: str):
+        """The scene's plugin instance called ``name`` (None when absent)."""
+        for p in self.plugins:
+            if registry.plugin_name(p) == name:
+                return p
+        return None
+
+    @property
+    def plugin_names(self) -> list[str]:
+        return [registry.plugin_name(p) for p in self.plugins]

@@ -1,0 +1,38 @@
+"""Adaptive time step: the CFL limit and the minimum of the plugins' limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None):
+    """Return ``(dt, reason)``.
+
+    ``cfl h / |v|max`` (paper: C = 0.25), a force limit ``0.25 sqrt(h / |a|max)`` from the
+    current accelerations, each plugin's ``(dt, reason)`` and the scene's ``dt_max``.
+    """
+    h = state.h
+    nf = state.n_fluid
+    cands = []
+    v = state.v[:nf]
+    vmax = math.sqrt(float((v * v).sum(axis=1).max())) if nf else 0.0
+    if vmax > 0.0:
+        cands.append((cfl * h / vmax, f"CFL ({cfl:g} h/|v|max)"))
+    if acc is not None and nf:
+        amax = math.sqrt(float((acc * acc).sum(axis=1).max()))
+        if amax > 0.0 and np.isfinite(amax):
+            cands.append((0.25 * math.sqrt(h / amax), "force (0.25 sqrt(h/|a|max))"))
+    for lim in plugin_limits:
+        if lim is None:
+            continue
+        dt, reason = lim
+        if dt is not None and dt > 0.0:
+            cands.append((float(dt), str(reason)))
+    if dt_max is not None:
+        cands.append((float(dt_max), "dt_max"))
+    if not cands:
+        raise ValueError("no time-step limit applies (fluid at rest with no forces): give the "
+                         "scene dt_max or an initial velocity")
+    return min(cands, key=lambda c: c[0])
