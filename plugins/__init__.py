@@ -1,9 +1,12 @@
 """Built-in physics and boundary plugins of sphframe (imported as ``sphframe.plugins``)."""
 
 from .gravity import Gravity
+from .interface import Interface
 from .periodic import Periodic
 from .shifting import Shifting
+from .surface_tension import SurfaceTension
 from .viscosity import Viscosity
 from .walls import Walls
 
-__all__ = ["Gravity", "Periodic", "Shifting", "Viscosity", "Walls"]
+__all__ = ["Gravity", "Interface", "Periodic", "Shifting", "SurfaceTension", "Viscosity",
+           "Walls"]

@@ -118,6 +118,8 @@ class Simulation:
                                  f"({nf}, 2), got {v0.shape}")
             st.v[:nf] = v0
         st.vol[nf:] = lattice_volume(dx, h)
+        self._psi0 = 1.0 / st.vol[nf] if st.n_boundary else 1.0 / lattice_volume(dx, h)
+        self._beta = float(scene.volume_relaxation)
         self.state = st
 
         margin = (wall_layers(h, dx) + 2) * dx
@@ -146,6 +148,7 @@ class Simulation:
         self._ref_mask_side = scene.pressure_reference
         self._geometry()
         self._fresh = True
+        hook.sph_auxiliary(state=st, nbrs=self.nbrs)
 
     # ---- construction helpers -------------------------------------------------------
     def _phases(self, x):
@@ -254,7 +257,12 @@ class Simulation:
         t3b = time.perf_counter()
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
         a, _ = assemble(nb, st.vol, 1.0 / st.rho, nf, pin=0)
-        rhs = -st.vol[:nf] * self._div / dt
+        src = self._div / dt
+        if self._beta > 0.0:
+            # density invariance: relax the number density back to the lattice value
+            psi = self._psi
+            src += self._beta * (self._psi0 - psi) / (psi * dt * dt)
+        rhs = -st.vol[:nf] * src
         t3 = time.perf_counter()
         p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
         st.p[:nf] = p - self._gauge(p)

@@ -23,6 +23,8 @@ BUILTINS = {
     "walls": "sphframe.plugins.walls:Walls",
     "periodic": "sphframe.plugins.periodic:Periodic",
     "shifting": "sphframe.plugins.shifting:Shifting",
+    "surface_tension": "sphframe.plugins.surface_tension:SurfaceTension",
+    "interface": "sphframe.plugins.interface:Interface",
 }
 
 _EXTRA: dict[str, object] = {}

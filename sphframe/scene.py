@@ -100,6 +100,11 @@ class Scene:
         Courant number in ``dt = cfl h / |v|max`` (paper: 0.25), in (0, 1].
     dt_max : float, optional
         Upper bound on the time step (s).
+    volume_relaxation : float
+        Fraction in [0, 1] of the particle number-density error removed per step by an
+        extra source in the pressure equation (density invariance); 0 is the paper's purely
+        divergence-free projection. Without it particle volumes drift slowly where forces
+        concentrate (a drop's area loses about 1 % per capillary time).
     """
 
     domain: Box
@@ -112,6 +117,7 @@ class Scene:
     pressure_reference: str | None = None
     cfl: float = 0.25
     dt_max: float | None = None
+    volume_relaxation: float = 0.0
     name: str = "scene"
     meta: dict = field(default_factory=dict)
 
@@ -128,6 +134,8 @@ class Scene:
         self.cfl = check_number("Scene", "cfl", self.cfl, lo=0.0, hi=1.0, lo_open=True)
         self.dt_max = check_number("Scene", "dt_max", self.dt_max, lo=0.0, lo_open=True,
                                    allow_none=True)
+        self.volume_relaxation = check_number("Scene", "volume_relaxation",
+                                              self.volume_relaxation, lo=0.0, hi=1.0)
         self._check_fluids()
         if self.pressure_reference is not None and self.pressure_reference not in SIDES:
             raise ValueError(f"Scene: pressure_reference must be one of {SIDES} or None, got "

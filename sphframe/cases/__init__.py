@@ -116,10 +116,12 @@ class Case:
 def _registry():
     from .couette import Couette
     from .hydrostatic import Hydrostatic
+    from .laplace import Laplace, LaplaceSweep, SquareDrop
     from .poiseuille import Poiseuille
     from .taylor_green import TaylorGreen
 
-    return {c.name: c for c in (Couette(), Poiseuille(), TaylorGreen(), Hydrostatic())}
+    return {c.name: c for c in (Couette(), Poiseuille(), TaylorGreen(), Hydrostatic(),
+                                Laplace(), LaplaceSweep(), SquareDrop())}
 
 
 def names() -> list[str]:

@@ -1,0 +1,138 @@
+"""Colour function, interface normals, curvature and the CSF force (paper eq. 12-13)."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+
+@nb.njit(parallel=True, cache=True)
+def smoothed_colour(offsets, j, w, w0, c, n_fluid, out):
+    """Eq. 13 over fluid neighbours: ``C_i = sum_j W_ij c_j / sum_j W_ij``."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        num = w0 * c[i]
+        den = w0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_fluid:
+                num += w[k] * c[jj]
+                den += w[k]
+        out[i] = num / den
+
+
+@nb.njit(parallel=True, cache=True)
+def colour_gradient_normals(offsets, j, rx, ry, f, vol, binv_fluid, col, n_fluid, eps,
+                            grad, normal, valid):
+    """Corrected gradient of ``C`` (fluid neighbours) and unit normals where
+    ``|grad C| > eps``; ``valid`` marks those particles."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        gx = 0.0
+        gy = 0.0
+        ci = col[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                continue
+            c = vol[jj] * (col[jj] - ci) * f[k]
+            gx += c * rx[k]
+            gy += c * ry[k]
+        ax = binv_fluid[i, 0, 0] * gx + binv_fluid[i, 0, 1] * gy
+        ay = binv_fluid[i, 1, 0] * gx + binv_fluid[i, 1, 1] * gy
+        grad[i, 0] = ax
+        grad[i, 1] = ay
+        m = math.sqrt(ax * ax + ay * ay)
+        if m > eps:
+            normal[i, 0] = ax / m
+            normal[i, 1] = ay / m
+            valid[i] = 1
+        else:
+            normal[i, 0] = 0.0
+            normal[i, 1] = 0.0
+            valid[i] = 0
+
+
+@nb.njit(parallel=True, cache=True)
+def curvature(offsets, j, rx, ry, f, vol, normal, valid, n_fluid, kappa):
+    """``kappa = -div n`` from neighbours with reliable normals only.
+
+    The divergence is corrected with the moment matrix of those neighbours, so it is exact
+    for a linear normal field even where the band of valid normals truncates the support
+    (Morris 2000 restricts the sum the same way).
+    """
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        if valid[i] == 0:
+            kappa[i] = 0.0
+            continue
+        gxx = 0.0
+        gxy = 0.0
+        gyx = 0.0
+        gyy = 0.0
+        mxx = 0.0
+        mxy = 0.0
+        myy = 0.0
+        nix = normal[i, 0]
+        niy = normal[i, 1]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid or valid[jj] == 0:
+                continue
+            c = vol[jj] * f[k]
+            du = c * (normal[jj, 0] - nix)
+            dv = c * (normal[jj, 1] - niy)
+            gxx += du * rx[k]
+            gxy += du * ry[k]
+            gyx += dv * rx[k]
+            gyy += dv * ry[k]
+            mxx -= c * rx[k] * rx[k]
+            mxy -= c * rx[k] * ry[k]
+            myy -= c * ry[k] * ry[k]
+        det = mxx * myy - mxy * mxy
+        if det <= 1e-6 * (mxx + myy) ** 2 or det == 0.0:
+            # too few aligned neighbours for a tensor: isotropic normalisation
+            tr = mxx + myy
+            kappa[i] = -(gxx + gyy) * 2.0 / tr if tr > 0.0 else 0.0
+            continue
+        inv = 1.0 / det
+        b00 = myy * inv
+        b01 = -mxy * inv
+        b11 = mxx * inv
+        kappa[i] = -(gxx * b00 + gxy * b01 + gyx * b01 + gyy * b11)
+
+
+@nb.njit(parallel=True, cache=True)
+def smooth_curvature(offsets, j, w, w0, kappa, grad, valid, n_fluid, out):
+    """Curvature spread over the whole colour band: ``|grad C| W``-weighted mean of the
+    reliable curvatures around each particle (its own included).
+
+    Particles in the fringe of the band, whose own normal is unreliable, then still carry
+    their share of the force, so the integrated CSF force across the interface is the full
+    ``gamma kappa``; the weighting also damps the fringe's curvature noise.
+    """
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        num = 0.0
+        den = 0.0
+        if valid[i] != 0:
+            g = math.sqrt(grad[i, 0] ** 2 + grad[i, 1] ** 2) * w0
+            num += g * kappa[i]
+            den += g
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_fluid and valid[jj] != 0:
+                g = math.sqrt(grad[jj, 0] ** 2 + grad[jj, 1] ** 2) * w[k]
+                num += g * kappa[jj]
+                den += g
+        out[i] = num / den if den > 0.0 else 0.0
+
+
+@nb.njit(parallel=True, cache=True)
+def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
+    """``acc_i += gamma kappa_i grad C_i / rho_ref`` (eq. 12 with delta_s n = grad C)."""
+    for i in nb.prange(n_query):
+        s = gamma * kappa[i] / rho_ref[i]
+        acc[i, 0] += s * grad[i, 0]
+        acc[i, 1] += s * grad[i, 1]

@@ -1,0 +1,85 @@
+"""``interface``: records diagnostics of the dispersed phase (drop or bubble) each output:
+area, centroid, major/minor diameters, deformation, the pressure jump across the
+interface, the mean velocity of the dispersed phase and its spurious-current capillary
+number. It computes nothing during the step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphframe import diagnostics as dg
+from sphframe.hookspecs import hookimpl
+from sphframe.plugin import Plugin
+from sphframe.scene import check_number
+
+
+class Interface(Plugin):
+    """Diagnostics of the dispersed phase.
+
+    ``radius`` (m): nominal drop radius for the pressure jump (None: from the area);
+    ``band`` (in units of h, default 3): how far from the interface pressure is sampled;
+    ``gamma`` (N m-1): for the capillary number (None: taken from ``surface_tension``).
+    """
+
+    name = "interface"
+
+    def __init__(self, radius=None, band=3.0, gamma=None):
+        self.radius = check_number("interface", "radius", radius, lo=0.0, lo_open=True,
+                                   allow_none=True)
+        self.band = check_number("interface", "band", band, lo=0.0)
+        self.gamma = check_number("interface", "gamma", gamma, lo=0.0, allow_none=True)
+
+    def params(self):
+        return {"radius": self.radius, "band_times_h": self.band}
+
+    @hookimpl
+    def sph_validate(self, scene):
+        if len(scene.fluids) < 2:
+            raise ValueError("interface: the scene has one fluid; interface diagnostics need "
+                             "a dispersed phase (a Fluid with a region)")
+
+    @hookimpl
+    def sph_configure(self, scene, state):
+        self._disp = np.array([f.region is not None for f in scene.fluids])
+        self._mu = max(f.mu for f in scene.fluids)
+        if self.gamma is None:
+            st = scene.plugin("surface_tension")
+            self._gamma = st.gamma if st is not None else 0.0
+        else:
+            self._gamma = self.gamma
+
+    @hookimpl
+    def sph_diagnostics(self, state):
+        nf = state.n_fluid
+        x = state.x[:nf]
+        vol = state.vol[:nf]
+        inside = self._disp[state.phase[:nf]]
+        a = dg.area(vol, inside)
+        c = dg.centroid(x, vol, inside)
+        big, small, ang = dg.axes(x, vol, inside)
+        radius = self.radius if self.radius is not None else float(np.sqrt(a / np.pi))
+        dp, pin, pout = dg.pressure_jump(x, state.p[:nf], vol, inside, radius,
+                                         self.band * state.h)
+        v = state.v[:nf]
+        w = vol[inside]
+        vmean = (v[inside] * w[:, None]).sum(axis=0) / w.sum()
+        vmax = float(np.sqrt((v * v).sum(axis=1).max()))
+        out = {
+            "drop_area": (a, "m2", "area of the dispersed phase"),
+            "drop_centroid_x": (float(c[0]), "m", "centroid of the dispersed phase, x"),
+            "drop_centroid_y": (float(c[1]), "m", "centroid of the dispersed phase, y"),
+            "drop_major_axis": (big, "m", "major diameter from second moments"),
+            "drop_minor_axis": (small, "m", "minor diameter from second moments"),
+            "drop_angle": (ang, "rad", "angle of the major axis from +x"),
+            "drop_deformation": (dg.deformation(big, small), "1", "(A - B) / (A + B)"),
+            "pressure_jump": (dp, "Pa", "mean pressure inside minus outside the interface"),
+            "drop_velocity_x": (float(vmean[0]), "m s-1", "mean velocity of the phase, x"),
+            "drop_velocity_y": (float(vmean[1]), "m s-1", "mean velocity of the phase, y"),
+        }
+        if self._gamma > 0:
+            out["capillary_number"] = (dg.capillary_number(self._mu, vmax, self._gamma), "1",
+                                       "spurious-current capillary number mu |v|max / gamma")
+        if state.has("colour"):
+            out["colour_area"] = (dg.colour_area(vol, state["colour"][:nf]), "m2",
+                                  "area from the colour function, sum V C")
+        return out

@@ -1,0 +1,128 @@
+"""``surface_tension``: continuum surface force (CSF, Brackbill et al. 1992; paper eq. 12-13).
+
+Each step: colour ``c = 1`` on the particles of the dispersed fluid(s) (every fluid with a
+``region``), 0 on the bulk fluid; smoothed colour ``C`` (eq. 13, fluid neighbours); its
+corrected gradient; unit normals ``n = grad C / |grad C|`` only where
+``|grad C| > normal_threshold / h``; curvature ``kappa = -div n`` from reliable normals only, then spread over the whole band as
+the ``|grad C|``-weighted mean of the reliable values nearby; force density
+``f = gamma kappa grad C``.
+
+The threshold defaults to 0.05/h. Across the interface ``|grad C|`` peaks near ``0.3/h``
+(C rises from 0 to 1 over about two smoothing lengths each side); far from it the colour of
+a uniform neighbourhood has a gradient at round-off. 0.05/h keeps the inner part of the
+band, where ``n`` is well defined, and drops its fringes, where a few stray neighbours
+would set the direction (the spurious-current source the paper names in section 5.1).
+
+With ``density_weighted=True`` (default) the force is divided by the mean of the two
+densities, not by the particle's own (Brackbill's density scaling): at density ratio
+1000 the light phase is not flung by the full capillary force. For equal densities the
+two are identical.
+
+Time-step limit: ``0.25 sqrt(rho_min h^3 / (2 pi gamma))``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sphframe.hookspecs import hookimpl
+from sphframe.plugin import Plugin
+from sphframe.scene import check_number
+from sphframe.state import FieldSpec
+
+from ._surface_tension_kernels import (
+    colour_gradient_normals,
+    csf_acceleration,
+    curvature,
+    smooth_curvature,
+    smoothed_colour,
+)
+
+
+class SurfaceTension(Plugin):
+    """CSF surface tension with coefficient ``gamma`` (N m-1, >= 0)."""
+
+    name = "surface_tension"
+    provides = ("colour", "colour_gradient", "normal", "curvature")
+
+    def __init__(self, gamma=0.0728, normal_threshold=0.05, density_weighted=True):
+        self.gamma = check_number("surface_tension", "gamma", gamma, lo=0.0)
+        self.normal_threshold = check_number("surface_tension", "normal_threshold",
+                                             normal_threshold, lo=0.0, hi=1.0, lo_open=True)
+        self.density_weighted = bool(density_weighted)
+
+    def params(self):
+        return {"gamma": self.gamma, "units": "N m-1", "normal_threshold_times_h":
+                self.normal_threshold, "density_weighted": self.density_weighted}
+
+    @hookimpl
+    def sph_validate(self, scene):
+        if len(scene.fluids) < 2:
+            raise ValueError("surface_tension: the scene has one fluid; surface tension needs "
+                             "an interface between at least two fluids")
+
+    @hookimpl
+    def sph_declare_fields(self, scene):
+        return [
+            FieldSpec("colour", (), long_name="smoothed colour function (eq. 13)", saved=True,
+                      owner=self.name),
+            FieldSpec("colour_gradient", (2,), units="m-1", long_name="gradient of colour",
+                      owner=self.name),
+            FieldSpec("normal", (2,), long_name="interface unit normal", owner=self.name),
+            FieldSpec("curvature", (), units="m-1", long_name="interface curvature",
+                      saved=True, owner=self.name),
+        ]
+
+    @hookimpl
+    def sph_configure(self, scene, state):
+        nf = state.n_fluid
+        dispersed = np.array([f.region is not None for f in scene.fluids])
+        self._c = np.zeros(state.n)
+        self._dispersed = dispersed
+        self._valid = np.zeros(nf, dtype=np.int64)
+        self._kraw = np.zeros(nf)
+        rho = np.array([f.rho for f in scene.fluids])
+        self._rho_ref = np.empty(nf)
+        self._rho_min = rho.min()
+        self._rho_mean = 0.5 * (rho[dispersed].mean() + rho[~dispersed].mean())
+        self._h = state.h
+
+    @hookimpl
+    def sph_auxiliary(self, state, nbrs):
+        from sphframe.kernel import w0
+
+        nf = state.n_fluid
+        ph = state.phase[:nf]
+        self._c[:nf] = self._dispersed[ph]
+        col = state["colour"]
+        smoothed_colour(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
+        if self._valid.shape[0] != nf:
+            self._valid = np.zeros(nf, dtype=np.int64)
+            self._kraw = np.zeros(nf)
+        colour_gradient_normals(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
+                                state.info["b_fluid"], col, nf,
+                                self.normal_threshold / state.h,
+                                state["colour_gradient"], state["normal"], self._valid)
+        curvature(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state["normal"],
+                  self._valid, nf, self._kraw)
+        smooth_curvature(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._kraw,
+                         state["colour_gradient"], self._valid, nf, state["curvature"])
+
+    @hookimpl
+    def sph_forces(self, state, nbrs, acc):
+        nf = state.n_fluid
+        if self.density_weighted:
+            self._rho_ref[:] = self._rho_mean
+        else:
+            self._rho_ref[:] = state.rho[:nf]
+        csf_acceleration(self.gamma, state["curvature"], state["colour_gradient"],
+                         self._rho_ref, nf, acc)
+
+    @hookimpl
+    def sph_dt_limit(self):
+        if self.gamma == 0.0:
+            return None
+        return (0.25 * math.sqrt(self._rho_min * self._h**3 / (2 * math.pi * self.gamma)),
+                "surface tension (0.25 sqrt(rho h^3 / (2 pi gamma)))")

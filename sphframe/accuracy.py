@@ -1,0 +1,69 @@
+"""Accuracy against cost: run a case at several resolutions, tabulate error and wall time."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import xarray as xr
+
+
+def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None) -> dict:
+    """Run ``case`` at each ``nx``; write ``prefix``.csv/.nc (and .png with matplotlib).
+
+    Columns: nx, particles, steps, wall time, time per particle-step, the case's error
+    (``rel_error``) and the observed convergence order between consecutive resolutions.
+    """
+    rows = []
+    for nx in nxs:
+        r = case.validate(nx, threads=threads, **(params or {}))
+        d = r.to_dict()
+        d["us_per_particle_step"] = 1e6 * r.wall_s / max(r.n_particles * r.n_steps, 1)
+        rows.append(d)
+        if echo:
+            echo(r.to_json())
+    for k, d in enumerate(rows):
+        if k == 0 or rows[k - 1]["rel_error"] <= 0 or d["rel_error"] <= 0:
+            d["order"] = float("nan")
+        else:
+            d["order"] = float(np.log(rows[k - 1]["rel_error"] / d["rel_error"])
+                               / np.log(d["nx"] / rows[k - 1]["nx"]))
+    cols = ["case", "nx", "n_particles", "n_steps", "wall_s", "us_per_particle_step",
+            "metric", "rel_error", "order", "passed"]
+    extra = sorted({k for d in rows for k, v in d.items()
+                    if k not in cols and isinstance(v, (int, float, bool))})
+    with open(f"{prefix}.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols + extra, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+    ds = xr.Dataset(
+        {c: ("nx", np.array([d[c] for d in rows], dtype=float))
+         for c in ["n_particles", "n_steps", "wall_s", "us_per_particle_step", "rel_error",
+                   "order", *extra]},
+        coords={"nx": np.array([d["nx"] for d in rows])},
+        attrs={"case": case.name, "metric": case.metric, "Conventions": "CF-1.8"})
+    ds["wall_s"].attrs.update(units="s", long_name="wall-clock time of the run")
+    ds["rel_error"].attrs.update(units="1", long_name=case.metric)
+    ds.to_netcdf(f"{prefix}.nc")
+    out = {"rows": rows, "png": None}
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return out
+    fig, ax = plt.subplots(figsize=(5, 4))
+    ax.loglog([d["wall_s"] for d in rows], [max(d["rel_error"], 1e-16) for d in rows], "o-")
+    for d in rows:
+        ax.annotate(f"nx={d['nx']}", (d["wall_s"], max(d["rel_error"], 1e-16)),
+                    textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel(case.metric)
+    ax.set_title(f"{case.name}: accuracy against cost")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(f"{prefix}.png", dpi=120)
+    plt.close(fig)
+    out["png"] = f"{prefix}.png"
+    return out

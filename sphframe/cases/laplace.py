@@ -1,0 +1,153 @@
+"""Young-Laplace: a circular drop at rest in a closed box (paper section 5.1).
+
+r = 0.01 m centred in a 4r x 4r box, rho1 = rho2 = 1000, mu1 = mu2 = 0.1, gamma = 0.01,
+no-slip walls, Neumann pressure; theory ``dp = gamma / r = 1 Pa``. The scenes relax the
+particle number density by 5 % per step (``Scene.volume_relaxation``): without it the drop
+loses about 1 % of its area and the jump sags by about 1 % over the run. ``nx`` is the number
+of particles across the box (paper: 60, 100, 140). The jump is the mean pressure inside
+``r - 3h`` minus the mean outside ``r + 3h``, averaged over the last 30 % of the run; the
+run counts as steady when that average moves by less than 0.2 % between the two halves
+of the window (reported as ``steady``).
+
+``laplace-sweep``: r = 0.5 m, same proportions, several gamma (paper Fig. 2 right);
+``square-drop``: a square drop of the same area relaxes to a circle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import Box, Circle
+from ..scene import Fluid, Scene, check_number
+from . import Case
+
+
+def laplace_scene(nx, r=0.01, gamma=0.01, rho=1000.0, mu=0.1, rho_ratio=1.0, mu_ratio=1.0,
+                  region=None, name="laplace", shifting=True, volume_relaxation=0.05):
+    """A drop (density ``rho/rho_ratio``, viscosity ``mu/mu_ratio``) in a 4r box."""
+    from ..plugins import Interface, SurfaceTension, Walls
+
+    rho_ratio = check_number(name, "rho_ratio", rho_ratio, lo=1e-3, hi=1e4)
+    mu_ratio = check_number(name, "mu_ratio", mu_ratio, lo=1e-3, hi=1e4)
+    side = 4.0 * r
+    drop = region if region is not None else Circle((2 * r, 2 * r), r)
+    return Scene(domain=Box(side, side), dx=side / nx,
+                 fluids=[Fluid("bulk", rho=rho, mu=mu),
+                         Fluid("drop", rho=rho / rho_ratio, mu=mu / mu_ratio, region=drop)],
+                 physics=["viscosity", SurfaceTension(gamma), Interface(radius=r)],
+                 boundaries=[Walls()], shifting=shifting, name=name,
+                 volume_relaxation=volume_relaxation,
+                 meta={"case": name, "nx": nx, "r": r, "gamma": gamma, "rho": rho, "mu": mu,
+                       "rho_ratio": rho_ratio, "mu_ratio": mu_ratio})
+
+
+def window_mean(ds, var, frac=0.3):
+    """Mean of a diagnostic over the last ``frac`` of the records and its drift: the
+    relative change between the two halves of that window."""
+    v = ds[var].values
+    n = max(2, int(round(frac * (len(v) - 1))))
+    w = v[-n:]
+    half = len(w) // 2
+    a, b = np.nanmean(w[:half]), np.nanmean(w[half:])
+    mean = float(np.nanmean(w))
+    return mean, float(abs(b - a) / abs(mean)) if mean else float("nan")
+
+
+class Laplace(Case):
+    name = "laplace"
+    description = "Young-Laplace drop (paper 5.1): pressure jump against gamma / r"
+    metric = "pressure jump dp (Pa)"
+    default_nx = 40
+    min_nx = 20
+    resolutions = (40, 60, 100, 140)
+
+    def scene(self, nx, rho_ratio=1.0, mu_ratio=1.0, gamma=0.01, r=0.01, volume_relaxation=0.05,
+              **params):
+        return laplace_scene(nx, r=r, gamma=gamma, rho_ratio=rho_ratio, mu_ratio=mu_ratio,
+                             name=self.name, volume_relaxation=volume_relaxation)
+
+    def t_end(self, scene):
+        # a few capillary times sqrt(rho r^3 / gamma): 0.32 s for the paper's drop
+        m = scene.meta
+        return 1.5 * float(np.sqrt(m["rho"] * m["r"] ** 3 / m["gamma"]))
+
+    def output_every(self, scene):
+        return self.t_end(scene) / 20
+
+    def evaluate(self, ds, scene):
+        m = scene.meta
+        dp, drift = window_mean(ds, "pressure_jump")
+        ca = float(np.nanmax(ds["capillary_number"].values[-5:]))
+        a = ds["drop_area"].values
+        return dp, m["gamma"] / m["r"], {
+            "steady": bool(drift < 2e-3), "dp_drift": drift, "capillary_number": ca,
+            "area_change": float(a[-1] / a[0] - 1.0)}
+
+    def tolerance(self, nx):
+        # from the convergence table: 2.0 % at nx = 40, below 1 % from nx = 100 on
+        return 0.03 if nx < 60 else (0.02 if nx < 100 else 0.01)
+
+
+class LaplaceSweep(Laplace):
+    name = "laplace-sweep"
+    description = "Laplace law at r = 0.5 m for several gamma (paper Fig. 2 right)"
+    metric = "slope of dp against gamma / r"
+    default_nx = 40
+    resolutions = (40, 60, 100)
+    gammas = (0.5, 1.0, 2.0, 4.0)
+
+    def validate(self, nx=None, out=None, progress=False, threads=None, **params):
+        import time
+
+        from . import Result
+
+        nx = self.check_nx(self.default_nx if nx is None else nx)
+        r = 0.5
+        jumps, steps, t0, n_part = [], 0, time.perf_counter(), 0
+        for g in self.gammas:
+            sim, ds, _ = Laplace.run(self, nx, progress=progress, threads=threads, gamma=g, r=r)
+            dp, _ = window_mean(ds, "pressure_jump")
+            jumps.append(dp)
+            steps += sim.state.step
+            n_part = sim.state.n_fluid
+        x = np.array(self.gammas) / r
+        slope, icept = np.polyfit(x, jumps, 1)
+        err = abs(slope - 1.0)
+        resid = float(np.max(np.abs(np.array(jumps) - (slope * x + icept))) / x.max())
+        return Result(self.name, nx, n_part, steps, round(time.perf_counter() - t0, 3),
+                      self.metric, float(slope), 1.0, float(err), bool(err <= self.tolerance(nx)),
+                      self.tolerance(nx), {"gammas": list(self.gammas), "jumps": jumps,
+                                           "intercept": float(icept), "linearity_residual": resid})
+
+
+class SquareDrop(Case):
+    name = "square-drop"
+    description = "a square drop relaxes to a circle at constant area"
+    metric = "relative change of drop area"
+    default_nx = 40
+    min_nx = 20
+    resolutions = (40, 60, 100)
+
+    def scene(self, nx, gamma=0.01, volume_relaxation=0.05, **params):
+        r = 0.01
+        a = np.sqrt(np.pi) * r                      # square of the circle's area
+        sq = Box(a, a, origin=(2 * r - a / 2, 2 * r - a / 2))
+        return laplace_scene(nx, r=r, gamma=gamma, region=sq, name=self.name,
+                             volume_relaxation=volume_relaxation)
+
+    def t_end(self, scene):
+        m = scene.meta
+        return 3.0 * float(np.sqrt(m["rho"] * m["r"] ** 3 / m["gamma"]))
+
+    def evaluate(self, ds, scene):
+        a = ds["drop_area"].values
+        ca = ds["colour_area"].values
+        big = ds["drop_major_axis"].values
+        small = ds["drop_minor_axis"].values
+        # circularity from the boundary radius spread is in the test; here the moments
+        return float(a[-1] / a[0] - 1.0), 0.0, {
+            "colour_area_change": float(ca[-1] / ca[0] - 1.0),
+            "final_deformation": float((big[-1] - small[-1]) / (big[-1] + small[-1]))}
+
+    def tolerance(self, nx):
+        return 0.01

@@ -1,0 +1,131 @@
+"""Command line: ``sphframe list | run | validate | accuracy``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+from . import __version__
+
+
+def _case(name):
+    from . import cases
+
+    return cases.get(name)
+
+
+def _params(pairs):
+    out = {}
+    for item in pairs or ():
+        key, sep, val = item.partition("=")
+        if not sep:
+            raise ValueError(f"--param takes NAME=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(val)
+        except json.JSONDecodeError:
+            out[key] = val
+    return out
+
+
+def cmd_list(args):
+    from . import cases
+
+    for name in cases.names():
+        c = cases.get(name)
+        print(f"{name:16s} {c.description}  (default nx {c.default_nx}; accuracy nx "
+              f"{' '.join(map(str, c.resolutions))})")
+    return 0
+
+
+def cmd_run(args):
+    c = _case(args.case)
+    out = args.out or f"{args.case}-nx{args.nx or c.default_nx}.nc"
+    sim, ds, wall = c.run(args.nx, t_end=args.t_end, out=out,
+                          progress=False if args.quiet else None, threads=args.threads,
+                          **_params(args.param))
+    st = sim.state
+    print(f"{args.case}: {st.n_fluid} particles, {st.step} steps to t = {st.t:.6g} s in "
+          f"{wall:.2f} s ({st.step * st.n_fluid / max(wall, 1e-9):.3g} particle-steps/s); "
+          f"history in {out}")
+    return 0
+
+
+def cmd_validate(args):
+    c = _case(args.case)
+    nxs = args.nx or [c.default_nx]
+    ok = True
+    for nx in nxs:
+        r = c.validate(nx, progress=False, threads=args.threads, **_params(args.param))
+        print(r.to_json(), flush=True)
+        ok &= r.passed
+    return 0 if ok else 1
+
+
+def cmd_accuracy(args):
+    from .accuracy import accuracy_table
+
+    c = _case(args.case)
+    nxs = args.nx or list(c.resolutions)
+    prefix = args.out or f"accuracy-{args.case}"
+    table = accuracy_table(c, nxs, prefix=prefix, threads=args.threads,
+                           params=_params(args.param), echo=print)
+    print(f"wrote {prefix}.csv, {prefix}.nc" + (f", {prefix}.png" if table.get("png") else ""))
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="sphframe", description=__doc__)
+    p.add_argument("--version", action="version", version=f"sphframe {__version__}")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("list", help="name the validation cases")
+    s.set_defaults(func=cmd_list)
+
+    def common(s):
+        s.add_argument("case", help="case name (see 'sphframe list')")
+        s.add_argument("--threads", type=int, default=None, help="numba threads")
+        s.add_argument("--param", action="append", metavar="NAME=VALUE",
+                       help="case parameter (repeatable)")
+
+    s = sub.add_parser("run", help="run a case and write its history (netCDF)")
+    common(s)
+    s.add_argument("--nx", type=int, default=None, help="resolution (particles across)")
+    s.add_argument("--t-end", type=float, default=None, help="end time (s)")
+    s.add_argument("--out", default=None, help="history file (default CASE-nxN.nc)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("validate", help="run a case and print its error as JSON lines")
+    common(s)
+    s.add_argument("--nx", type=int, nargs="+", default=None, help="resolution(s)")
+    s.add_argument("--json", action="store_true", help="JSON lines (the only format)")
+    s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("accuracy", help="error against wall time over resolutions")
+    common(s)
+    s.add_argument("--nx", type=int, nargs="+", default=None, help="resolutions")
+    s.add_argument("--out", default=None, help="output prefix (CSV, netCDF, PNG)")
+    s.set_defaults(func=cmd_accuracy)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"sphframe: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sphframe: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

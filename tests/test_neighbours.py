@@ -1,0 +1,186 @@
+"""Cell-list neighbour search against the O(N^2) brute force."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pytest
+
+from sphframe.kernel import kernel_values
+from sphframe.neighbours import Neighbours, Space
+
+H = 0.04
+
+
+def random_points(n, extent, seed):
+    return np.random.default_rng(seed).uniform(0.0, 1.0, (n, 2)) * np.asarray(extent)
+
+
+def check_against_brute_force(nb, x, n_query, h, period, brute_force, pairs_of):
+    expected = brute_force(x, n_query, h, period)
+    got = pairs_of(nb)
+    missing = set(expected) - set(got)
+    extra = set(got) - set(expected)
+    assert not missing, f"{len(missing)} pairs missed, e.g. {sorted(missing)[:3]}"
+    assert not extra, f"{len(extra)} spurious pairs, e.g. {sorted(extra)[:3]}"
+    assert nb.n_pairs == len(expected) == nb.offsets[-1]
+    assert nb.offsets.shape == (n_query + 1,)
+    assert np.all(np.diff(nb.offsets) >= 0)
+    ks = np.array([got[p] for p in expected])
+    r_exp = np.array([expected[p] for p in expected])
+    # r_ij = x_i - x_j (minimum image)
+    np.testing.assert_allclose(nb.rx[ks], r_exp[:, 0], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(nb.ry[ks], r_exp[:, 1], rtol=0, atol=1e-14)
+    w, f = kernel_values(np.hypot(r_exp[:, 0], r_exp[:, 1]), h)
+    np.testing.assert_allclose(nb.w[ks], w, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(nb.f[ks], f, rtol=1e-12, atol=0)
+    # no self pairs
+    rows = np.repeat(np.arange(n_query), np.diff(nb.offsets))
+    assert not np.any(nb.j == rows)
+    return expected
+
+
+def test_open_box_matches_brute_force(brute_force, pairs_of):
+    extent = (1.0, 0.7)
+    x = random_points(400, extent, seed=1)
+    space = Space(lo=np.zeros(2), hi=np.array(extent), period=np.zeros(2))
+    nb = Neighbours(space, H).build(x, x.shape[0])
+    check_against_brute_force(nb, x, x.shape[0], H, (0.0, 0.0), brute_force, pairs_of)
+
+
+@pytest.mark.parametrize("period", [(1.0, 0.0), (0.0, 0.7), (1.0, 0.7)])
+def test_periodic_box_matches_minimum_image_brute_force(period, brute_force, pairs_of):
+    extent = (1.0, 0.7)
+    x = random_points(400, extent, seed=2)
+    space = Space(lo=np.zeros(2), hi=np.array(extent), period=np.array(period))
+    nb = Neighbours(space, H).build(x, x.shape[0])
+    expected = check_against_brute_force(nb, x, x.shape[0], H, period, brute_force, pairs_of)
+    # pairs across the periodic sides exist and are found: |x_i - x_j| > 2h on that axis
+    for k in range(2):
+        if period[k] > 0:
+            across = [p for p in expected if abs(x[p[0], k] - x[p[1], k]) > 2 * H]
+            assert len(across) > 10
+            for i, j in across:
+                assert abs(expected[(i, j)][k]) < 2 * H
+
+
+def test_particles_on_the_periodic_seam(brute_force, pairs_of):
+    # particles exactly at lo and just below lo + period are within 2h of each other
+    x = np.array([[0.0, 0.3], [1.0 - 1e-12, 0.3], [0.5, 0.3], [0.99, 0.31], [0.01, 0.29]])
+    space = Space(lo=np.zeros(2), hi=np.array([1.0, 0.7]), period=np.array([1.0, 0.0]))
+    nb = Neighbours(space, H).build(x, x.shape[0])
+    exp = check_against_brute_force(nb, x, x.shape[0], H, (1.0, 0.0), brute_force, pairs_of)
+    assert (0, 1) in exp and (3, 4) in exp and (0, 2) not in exp
+
+
+def test_only_first_n_query_are_rows(brute_force, pairs_of):
+    x = random_points(400, (1.0, 1.0), seed=4)
+    nq = 150
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.zeros(2))
+    nb = Neighbours(space, H).build(x, nq)
+    assert nb.n_query == nq
+    check_against_brute_force(nb, x, nq, H, (0.0, 0.0), brute_force, pairs_of)
+    # neighbours range over every particle, not only the query ones
+    assert nb.j.max() >= nq
+    assert nb.j.min() >= 0 and nb.j.max() < x.shape[0]
+
+
+def test_capacity_regrow_gives_exact_lists(brute_force, pairs_of):
+    x = random_points(300, (1.0, 1.0), seed=5)
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.ones(2))
+    nb = Neighbours(space, H, cap=4)
+    nb.build(x, x.shape[0])
+    assert nb.n_regrows >= 1
+    counts = np.diff(nb.offsets)
+    assert counts.max() > 4          # the lists really exceeded the initial capacity
+    assert nb.cap >= counts.max()
+    check_against_brute_force(nb, x, x.shape[0], H, (1.0, 1.0), brute_force, pairs_of)
+    # a rebuild that fits needs no further growth and gives the same lists
+    regrows = nb.n_regrows
+    nb.build(x, x.shape[0])
+    assert nb.n_regrows == regrows
+    assert nb.n_builds == 2
+    check_against_brute_force(nb, x, x.shape[0], H, (1.0, 1.0), brute_force, pairs_of)
+
+
+def test_rebuild_with_a_different_query_count(brute_force, pairs_of):
+    x = random_points(300, (1.0, 1.0), seed=6)
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.zeros(2))
+    nb = Neighbours(space, H)
+    nb.build(x, 300)
+    nb.build(x, 120)
+    check_against_brute_force(nb, x, 120, H, (0.0, 0.0), brute_force, pairs_of)
+    nb.build(x, 300)
+    check_against_brute_force(nb, x, 300, H, (0.0, 0.0), brute_force, pairs_of)
+
+
+def test_sort_order_groups_particles_by_cell():
+    x = random_points(500, (1.0, 0.7), seed=7)
+    space = Space(lo=np.zeros(2), hi=np.array([1.0, 0.7]), period=np.array([1.0, 0.0]))
+    nb = Neighbours(space, H)
+    order = nb.sort_order(x)
+    assert order.dtype.kind == "i"
+    assert np.array_equal(np.sort(order), np.arange(500))        # a permutation
+    cells = nb.cell_ids(x)
+    assert np.all(np.diff(cells[order]) >= 0)                     # grouped cell by cell
+    assert len(np.unique(cells)) > 20
+    # stable: inside a cell the original order is kept
+    for c in np.unique(cells):
+        members = order[cells[order] == c]
+        assert np.all(np.diff(members) > 0)
+    # the cell of a particle is floor((x - lo) / cell size) with cells at least 2h wide
+    size = (space.hi - space.lo) / np.array([nb.ncx, nb.ncy])
+    assert np.all(size >= 2 * H)
+    ij = np.floor(x / size).astype(int)
+    assert np.array_equal(cells, ij[:, 1] * nb.ncx + ij[:, 0])
+
+
+def test_search_is_invariant_under_sorting(pairs_of):
+    x = random_points(300, (1.0, 1.0), seed=8)
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.ones(2))
+    nb = Neighbours(space, H)
+    order = nb.sort_order(x)
+    a = set(pairs_of(nb.build(x, 300)))
+    b = set(pairs_of(nb.build(x[order], 300)))
+    assert len(a) > 1000
+    assert {(int(order[i]), int(order[j])) for i, j in b} == a
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_periodic_axis_shorter_than_three_supports_raises(axis):
+    h = 0.125                       # support 0.25: three supports = 0.75 (exact in binary)
+    hi = np.array([2.0, 2.0])
+    hi[axis] = 0.7
+    period = np.zeros(2)
+    period[axis] = 0.7
+    with pytest.raises(ValueError, match="three kernel supports") as e:
+        Neighbours(Space(lo=np.zeros(2), hi=hi, period=period), h)
+    assert "xy"[axis] in str(e.value)
+    # exactly three supports is enough; an open axis of any length is fine
+    hi[axis] = period[axis] = 0.75
+    Neighbours(Space(lo=np.zeros(2), hi=hi, period=period), h)
+    Neighbours(Space(lo=np.zeros(2), hi=np.array([0.1, 0.1]), period=np.zeros(2)), h)
+
+
+def test_wrap_maps_into_the_periodic_box():
+    space = Space(lo=np.array([-1.0, 0.0]), hi=np.array([1.0, 1.0]),
+                  period=np.array([2.0, 0.0]))
+    x = np.array([[-1.5, 2.0], [1.25, -0.5], [3.0, 0.5], [0.5, 0.5]])
+    space.wrap(x)
+    np.testing.assert_allclose(x, [[0.5, 2.0], [-0.75, -0.5], [-1.0, 0.5], [0.5, 0.5]])
+
+
+def test_parallel_build_matches_serial():
+    x = random_points(600, (1.0, 1.0), seed=9)
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.array([1.0, 0.0]))
+    before = numba.get_num_threads()
+    out = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            nb = Neighbours(space, H, cap=8).build(x, 500)
+            out.append([a.copy() for a in (nb.offsets, nb.j, nb.rx, nb.ry, nb.w, nb.f)])
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(*out):
+        assert np.array_equal(a, b)
