@@ -53,7 +53,8 @@ class Walls(Plugin):
                                  f"got {vel!r}") from None
             axis, _ = SIDE_AXIS[side]
             if u[axis] != 0.0:
-                raise ValueError(f"walls: velocity['{side}'] = {tuple(u)} has a component normal "
+                raise ValueError(f"walls: velocity['{side}'] = {tuple(u.tolist())} has a component "
+                                 f"normal "
                                  f"to the wall; only tangential wall motion is supported")
             self.velocity[side] = u
 

@@ -140,7 +140,10 @@ class _Intersection(Shape):
         return self.a.contains(x) & self.b.contains(x)
 
     def bounds(self):
-        return self.a.bounds() or self.b.bounds()
+        ba, bb = self.a.bounds(), self.b.bounds()
+        if ba is None or bb is None:
+            return ba or bb
+        return np.maximum(ba[0], bb[0]), np.minimum(ba[1], bb[1])
 
 
 def lattice_counts(domain: Box, dx: float) -> tuple[int, int]:

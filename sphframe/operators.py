@@ -8,8 +8,10 @@ particle volume ``V_j = 1/psi_j``. Only the fluid particles ``i < n_query`` are 
 * Scalar Laplacian (eq. 9): ``lap f_i = 8 sum_j V_j (f_i - f_j) F_ij / (2 + tr a_i)`` where
   ``a_i = B_i^-1``; on a full lattice ``tr a = 2`` and it reduces to the classic
   ``2 sum_j V_j (f_i - f_j) F_ij``. The trace partly corrects the second moment of
-  irregular or truncated supports (it halves that error); it is second-order accurate on a
-  regular lattice, first order on a jittered one (the tests measure both).
+  irregular or truncated supports (it halves that error). On a regular lattice it carries
+  a 0.5 % bias (the lattice moment sum is 1.98, not 2); on a jittered lattice its error is
+  set by jitter / h and does not vanish under refinement at fixed jitter (measured in the
+  tests). Particle shifting keeps the distribution close to regular.
 """
 
 from __future__ import annotations

@@ -20,6 +20,16 @@ import pytest
 numba.set_num_threads(min(int(os.environ.get("SPHFRAME_TEST_THREADS", "1")),
                           numba.config.NUMBA_NUM_THREADS))
 
+# hypothesis keeps its example cache outside the source tree
+try:
+    import tempfile
+
+    from hypothesis.configuration import set_hypothesis_home_dir
+
+    set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), "sphframe-test-hypothesis"))
+except ImportError:  # pragma: no cover
+    pass
+
 from sphframe.kernel import smoothing_length, w0  # noqa: E402
 from sphframe.neighbours import Neighbours, Space  # noqa: E402
 from sphframe.operators import correction_tensors, number_density  # noqa: E402
@@ -129,8 +139,9 @@ def csr_pairs(nb):
 @pytest.fixture
 def no_gravity_scene():
     """A 10 x 10 closed box at rest with viscosity-free fluid and ``dt_max`` set."""
-    from sphframe import Box, Fluid, Scene
     from sphframe.plugins import Walls
+
+    from sphframe import Box, Fluid, Scene
 
     def make(**kw):
         args = dict(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("water", rho=1.0)],

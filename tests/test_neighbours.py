@@ -182,5 +182,5 @@ def test_parallel_build_matches_serial():
             out.append([a.copy() for a in (nb.offsets, nb.j, nb.rx, nb.ry, nb.w, nb.f)])
     finally:
         numba.set_num_threads(before)
-    for a, b in zip(*out):
+    for a, b in zip(*out, strict=True):
         assert np.array_equal(a, b)

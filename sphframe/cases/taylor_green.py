@@ -28,7 +28,7 @@ class TaylorGreen(Case):
     metric = "L1 velocity-magnitude error at t_end"
     default_nx = 30
     min_nx = 10
-    resolutions = (25, 50, 100)
+    resolutions = (30, 60, 120)
     U, L, rho, re = 1.0, 1.0, 1.0, 100.0
 
     def scene(self, nx, re=None, shifting=None, **params):

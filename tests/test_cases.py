@@ -1,0 +1,176 @@
+"""The four single-phase validation cases at their coarse default resolutions."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from sphframe.plugins import Gravity, Periodic, Walls
+
+from sphframe import Box, Fluid, Scene, Simulation, cases
+from sphframe.cases.poiseuille import poiseuille_series
+
+TOLERANCES = {"couette": 0.02, "poiseuille": 0.03, "taylor-green": 0.06, "hydrostatic": 1e-6}
+DEFAULT_NX = {"couette": 20, "poiseuille": 20, "taylor-green": 30, "hydrostatic": 20}
+
+
+def test_case_registry():
+    assert set(TOLERANCES) <= set(cases.names())
+    with pytest.raises(ValueError, match="unknown case 'nope'; cases: couette"):
+        cases.get("nope")
+
+
+@pytest.mark.parametrize("name", list(TOLERANCES))
+def test_case_parameters(name):
+    c = cases.get(name)
+    assert c.name == name
+    assert c.default_nx == DEFAULT_NX[name]
+    assert c.tolerance(c.default_nx) == TOLERANCES[name]
+    with pytest.raises(ValueError, match=f"case {name}: nx = 5 is out of range"):
+        c.check_nx(5)
+    with pytest.raises(ValueError, match="nx must be a whole number"):
+        c.check_nx(20.5)
+
+
+def test_taylor_green_tolerance_tightens_with_resolution():
+    c = cases.get("taylor-green")
+    assert c.tolerance(39) == 0.06 and c.tolerance(40) == 0.04
+
+
+@pytest.fixture(scope="module")
+def results():
+    """Each case validated once at its default resolution (about 1 s each)."""
+    return {}
+
+
+def validated(results, name):
+    if name not in results:
+        results[name] = cases.get(name).validate()
+    return results[name]
+
+
+@pytest.mark.parametrize("name", list(TOLERANCES))
+def test_case_passes_at_default_resolution(results, name):
+    r = validated(results, name)
+    assert r.case == name and r.nx == DEFAULT_NX[name]
+    assert r.tolerance == TOLERANCES[name]
+    assert np.isfinite(r.value)
+    assert r.rel_error <= r.tolerance, f"{name}: {r.metric} = {r.value:.4g} > {r.tolerance}"
+    assert r.passed is True
+    assert r.n_steps > 0 and r.n_particles > 0
+    d = json.loads(r.to_json())
+    assert d["case"] == name and d["passed"] is True and d["tolerance"] == r.tolerance
+
+
+def test_couette_details(results):
+    r = validated(results, "couette")
+    assert r.n_particles == 10 * 20
+    assert r.value < 5e-3                          # measured 1.7e-3
+    assert r.extra["steady_error"] < 1e-3          # measured 9.3e-5
+    assert r.extra["max_v_over_U"] < 1e-2          # measured 3.6e-4
+
+
+def test_poiseuille_details(results):
+    r = validated(results, "poiseuille")
+    assert r.value < 0.015                         # measured 8.7e-3
+    assert r.extra["u_max_exact"] == pytest.approx(1.0)
+
+
+def test_taylor_green_details(results):
+    r = validated(results, "taylor-green")
+    assert r.n_particles == 30 * 30
+    assert len(r.extra["l1_error_by_time"]) == 5
+    assert r.extra["l1_error_by_time"][-1] == r.value
+    # kinetic energy decays at 16 pi^2 nu / L^2 within 10 % (measured 4.6 %)
+    assert r.extra["ke_decay_rate_exact"] == pytest.approx(16 * math.pi**2 * 0.01)
+    assert r.extra["ke_rate_rel_error"] < 0.1
+
+
+def test_hydrostatic_details(results):
+    r = validated(results, "hydrostatic")
+    c = cases.get("hydrostatic")
+    # pressure error (up to the gauge constant) and spurious velocities at round-off
+    assert r.value < 1e-6                          # measured 8e-10
+    assert r.extra["max_speed_over_sqrt_gH"] < 1e-6
+    assert r.extra["max_speed"] < 1e-6 * math.sqrt(c.g * c.H)
+
+
+def test_hydrostatic_pressure_gauge_is_the_top_layer():
+    c = cases.get("hydrostatic")
+    sim, ds, _ = c.run()
+    y = ds.position.values[-1, :, 1]
+    p = ds.pressure.values[-1]
+    dx = sim.scene.dx
+    top = np.abs(y - c.H) < dx
+    assert top.sum() == 20
+    assert abs(p[top].mean()) < 1e-6 * c.rho * c.g * c.H
+    # so p = rho g (H - dx/2 - y) exactly, not only up to a constant
+    np.testing.assert_allclose(p, c.rho * c.g * (c.H - dx / 2 - y),
+                               atol=1e-6 * c.rho * c.g * c.H)
+
+
+def test_taylor_green_passes_at_its_coarsest_declared_resolution():
+    c = cases.get("taylor-green")
+    r = c.validate(c.resolutions[0])
+    assert r.passed, f"L1 = {r.value:.4f} > {r.tolerance}"
+
+
+def test_poiseuille_is_axis_symmetric(results):
+    # the same channel turned by 90 degrees (periodic in y, walls left/right, force along
+    # y) must give the same transient to round-off: catches axis-specific slips in the
+    # walls, the periodic wrap and the neighbour search
+    c = cases.get("poiseuille")
+    nx = 20
+    dx = c.L / nx
+    scene = Scene(domain=Box(c.L, 10 * dx), dx=dx,
+                  fluids=[Fluid("fluid", rho=c.rho, mu=c.mu)],
+                  physics=["viscosity", Gravity((0.0, c.F))],
+                  boundaries=[Periodic("y"), Walls(left="no-slip", right="no-slip")])
+    ds = Simulation(scene).run(c.t_end(scene), c.output_every(scene))
+    nu = c.mu / c.rho
+    errs = []
+    for k in range(1, ds.sizes["time"]):
+        t = float(ds.time[k])
+        x = ds.position.values[k, :, 0]
+        v = ds.velocity.values[k, :, 1]
+        errs.append(np.abs(v - poiseuille_series(x, t, c.L, c.F, nu)).max())
+    ref = validated(results, "poiseuille").value
+    assert max(errs) <= c.tolerance(nx)
+    assert max(errs) == pytest.approx(ref, rel=1e-8, abs=1e-12)
+
+
+@pytest.mark.parametrize("g, side", [((0.0, -9.81), "top"), ((-9.81, 0.0), "right"),
+                                     ((9.81, 0.0), "left"), ((0.0, 9.81), "bottom")])
+def test_hydrostatic_in_every_direction(g, side):
+    # p = rho |g| (distance from the reference layer), velocities at round-off
+    rho, dx = 1000.0, 0.05
+    sc = Scene(domain=Box(1.0, 1.0), dx=dx, fluids=[Fluid("water", rho=rho, mu=1.0)],
+               physics=["viscosity", Gravity(g)], boundaries=[Walls()],
+               pressure_reference=side)
+    ds = Simulation(sc).run(0.2)
+    axis = 0 if g[0] != 0 else 1
+    x = ds.position.values[-1, :, axis]
+    down = np.sign(g[axis])                 # gravity points to -1 (low end) or +1
+    depth = (1.0 - dx / 2 - x) if down < 0 else (x - dx / 2)
+    scale = rho * 9.81
+    assert np.abs(ds.pressure.values[-1] - scale * depth).max() < 1e-6 * scale
+    assert np.abs(ds.velocity.values).max() < 1e-6 * np.sqrt(9.81)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG/LIMITATION: a stably stratified two-fluid box at rest (rho 1000 below 500) does "
+    "not stay at rest: the first light row above the interface accelerates upward "
+    "(|v| = 0.042 m/s after 0.1 s, growing to 0.23 m/s at 1 s), although equal densities "
+    "stay at round-off. Pair-averaged 2/(rho_i+rho_j) weights in the PPE and the pressure "
+    "gradient do not reproduce a pressure whose slope jumps at the interface"))
+def test_two_layer_hydrostatic_stays_at_rest():
+    sc = Scene(domain=Box(1.0, 1.0), dx=0.05,
+               fluids=[Fluid("light", rho=500.0, mu=1.0),
+                       Fluid("heavy", rho=1000.0, mu=1.0, region=Box(1.0, 0.5))],
+               physics=["viscosity", Gravity((0.0, -9.81))], boundaries=[Walls()],
+               pressure_reference="top", shifting=False)
+    ds = Simulation(sc).run(0.1)
+    vmax = float(np.abs(ds.velocity.values).max())
+    assert vmax < 1e-3 * np.sqrt(9.81), f"spurious velocity {vmax:.3g} m/s"

@@ -1,0 +1,195 @@
+"""The netCDF run history: layout, CF metadata, JSON attributes, and unreadable files."""
+
+from __future__ import annotations
+
+import json
+
+import netCDF4
+import numpy as np
+import pytest
+import xarray as xr
+from sphframe.plugins import Gravity, Walls
+
+import sphframe
+from sphframe import Box, Circle, Fluid, HistoryError, Scene, Simulation, open_history
+from sphframe.geometry import lattice
+
+T_END = 0.05
+EVERY = 0.02            # records at 0, 0.02, 0.04 and the end 0.05
+
+
+def tiny_scene():
+    return Scene(domain=Box(1.0, 1.0), dx=0.1,
+                 fluids=[Fluid("water", rho=1000.0, mu=1.0),
+                         Fluid("heavy oil", rho=1200.0, mu=1.0, region=Circle((0.5, 0.3), 0.2))],
+                 physics=["viscosity", Gravity((0.0, -9.81))], boundaries=[Walls()],
+                 dt_max=0.004, name="tiny")
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    path = tmp_path_factory.mktemp("hist") / "h.nc"
+    sim = Simulation(tiny_scene())
+    ds_mem = sim.run(T_END, EVERY, out=path)
+    return sim, ds_mem, path
+
+
+def test_returned_dataset_equals_file(run):
+    sim, ds_mem, path = run
+    with open_history(path) as ds:
+        xr.testing.assert_identical(ds.load(), ds_mem)
+    assert sim.out_path == str(path)
+
+
+@pytest.mark.parametrize("opener", [open_history, lambda p: xr.open_dataset(p)])
+def test_dimensions_and_coordinates(run, opener):
+    sim, _, path = run
+    with opener(path) as ds:
+        assert ds.sizes["time"] == 4
+        assert ds.sizes["particle"] == sim.state.n_fluid == 100
+        assert ds.sizes["spatial"] == 2
+        assert ds.sizes["wall_particle"] == sim.state.n_boundary
+        np.testing.assert_allclose(ds.time.values, [0.0, 0.02, 0.04, 0.05], atol=1e-12)
+        assert ds.time.dtype == np.float64
+        assert ds.time.attrs["units"] == "s"
+        assert ds.time.attrs["standard_name"] == "time"
+        assert list(ds.spatial.values) == ["x", "y"]
+        np.testing.assert_array_equal(ds.particle.values, np.arange(100))
+        assert "phase" in ds.coords and ds.phase.dims == ("particle",)
+        assert ds.position.dims == ("time", "particle", "spatial")
+        assert ds.velocity.dims == ("time", "particle", "spatial")
+        assert ds.pressure.dims == ("time", "particle")
+        np.testing.assert_array_equal(ds.step.values, [0, 5, 10, 13])
+
+
+def test_variable_attributes(run):
+    _, _, path = run
+    with open_history(path) as ds:
+        expect = {"position": ("m", "particle position"),
+                  "velocity": ("m s-1", "particle velocity"),
+                  "pressure": ("Pa", "pressure"),
+                  "wall_position": ("m", None),
+                  "kinetic_energy": ("J m-1", "kinetic energy per unit depth")}
+        for name, (units, long_name) in expect.items():
+            assert ds[name].attrs["units"] == units
+            assert ds[name].attrs["long_name"]
+            if long_name:
+                assert ds[name].attrs["long_name"] == long_name
+        assert ds.phase.attrs["flag_meanings"] == "water heavy_oil"
+        np.testing.assert_array_equal(ds.phase.attrs["flag_values"], [0, 1])
+
+
+def test_global_attributes(run):
+    sim, _, path = run
+    with open_history(path) as ds:
+        a = ds.attrs
+        assert a["Conventions"].startswith("CF")
+        assert a["title"] == "sphframe run of scene 'tiny'"
+        assert a["sphframe_version"] == sphframe.__version__
+        plugins = json.loads(a["plugins"])
+        assert isinstance(plugins, dict)
+        assert set(plugins) == {"viscosity", "gravity", "walls", "shifting"}
+        assert plugins["gravity"]["g"] == [0.0, -9.81]
+        assert plugins["walls"]["sides"]["left"] == "no-slip"
+        assert a["plugin_names"].split() == sim.scene.plugin_names
+        scene = json.loads(a["scene"])
+        assert scene["dx"] == 0.1 and scene["name"] == "tiny"
+        assert [f["name"] for f in scene["fluids"]] == ["water", "heavy oil"]
+        assert a["dx"] == 0.1
+        assert a["smoothing_length"] == pytest.approx(0.16)
+
+
+def test_records_are_in_stable_particle_order(run):
+    sim, _, path = run
+    with open_history(path) as ds:
+        # record 0 is the initial lattice in particle-id order (storage is re-sorted)
+        np.testing.assert_allclose(ds.position.values[0], lattice(sim.scene.domain, 0.1))
+        # particles move little between records: the id mapping is consistent
+        step = np.abs(np.diff(ds.position.values, axis=0)).max()
+        assert step < 0.02
+        phase = ds.phase.values
+        x0 = ds.position.values[0]
+        inside = np.sum((x0 - [0.5, 0.3]) ** 2, axis=1) <= 0.2**2
+        np.testing.assert_array_equal(phase, inside.astype(int))
+
+
+def test_record_count_with_output_every_dividing_t_end(tmp_path):
+    sim = Simulation(tiny_scene())
+    ds = sim.run(0.04, 0.01, out=tmp_path / "a.nc")
+    np.testing.assert_allclose(ds.time.values, [0, 0.01, 0.02, 0.03, 0.04], atol=1e-12)
+    assert sim.state.t == pytest.approx(0.04, abs=1e-12)
+
+
+def test_max_steps_stops_early_and_still_writes(tmp_path):
+    sim = Simulation(tiny_scene())
+    ds = sim.run(1.0, 0.5, out=tmp_path / "b.nc", max_steps=3)
+    assert sim.state.step == 3
+    assert ds.sizes["time"] == 2
+    assert ds.step.values[-1] == 3
+
+
+def test_run_without_out_leaves_no_file(tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    sim = Simulation(tiny_scene())
+    ds = sim.run(0.008)
+    assert ds.sizes["time"] == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(HistoryError, match="no history file at"):
+        open_history(tmp_path / "nope.nc")
+
+
+def test_truncated_file(run, tmp_path):
+    _, _, path = run
+    data = path.read_bytes()
+    bad = tmp_path / "truncated.nc"
+    bad.write_bytes(data[: len(data) // 2])
+    with pytest.raises(HistoryError, match="not a readable netCDF history"):
+        open_history(bad)
+
+
+def test_text_file(tmp_path):
+    bad = tmp_path / "notes.nc"
+    bad.write_text("this is not netCDF\n" * 20)
+    with pytest.raises(HistoryError, match="not a readable netCDF history"):
+        open_history(bad)
+
+
+def test_netcdf_that_is_not_a_history(tmp_path):
+    other = tmp_path / "other.nc"
+    with netCDF4.Dataset(other, "w") as nc:
+        nc.createDimension("time", 3)
+        nc.createVariable("time", "f8", ("time",))[:] = [0, 1, 2]
+    with pytest.raises(HistoryError, match=r"not an sphframe history: it lacks \['position'"):
+        open_history(other)
+
+
+def test_history_error_is_a_value_error():
+    assert issubclass(HistoryError, ValueError)
+
+
+def test_uniform_translation_keeps_particle_identity_across_resorts(tmp_path):
+    # a doubly periodic lattice moving uniformly is an exact solution (no pressure, no
+    # shifting on a perfect lattice); 28 steps include a storage re-sort at step 20, and
+    # the history must still follow each particle by its id
+    from sphframe.plugins import Periodic
+
+    v0 = np.array([1.0, 0.5])
+    sc = Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1.0)],
+               boundaries=[Periodic("x", "y")],
+               initial_velocity=lambda x: np.tile(v0, (x.shape[0], 1)))
+    sim = Simulation(sc)
+    ds = sim.run(1.0, 0.25, out=tmp_path / "t.nc")
+    assert sim.state.step > Simulation.resort_every
+    assert np.any(sim.state.ids != np.arange(sim.state.n_fluid))   # storage was permuted
+    x0 = lattice(sc.domain, 0.1)
+    for k, t in enumerate(ds.time.values):
+        d = ds.position.values[k] - (x0 + v0 * t)
+        d -= np.round(d)                                             # periodic image
+        assert np.abs(d).max() < 1e-12, f"record {k} (t = {t})"
+        assert np.abs(ds.velocity.values[k] - v0).max() < 1e-12
+        assert np.abs(ds.pressure.values[k]).max() < 1e-9

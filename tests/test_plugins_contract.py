@@ -1,0 +1,225 @@
+"""The plugin contract: only the scene's plugins are registered and called, hook names and
+arguments are validated, third-party plugins work by name, requires/provides ordering."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pluggy
+import pytest
+from sphframe.plugins import Gravity
+
+import sphframe
+from sphframe import FieldSpec, Plugin, Simulation, hookimpl
+from sphframe.cases import get as get_case
+from sphframe.registry import known_plugins, order_plugins, unregister_plugin
+
+
+def record_hooks(sim):
+    calls = []
+
+    def before(hook_name, hook_impls, kwargs):
+        calls.append((hook_name, [impl.plugin_name for impl in hook_impls]))
+
+    def after(outcome, hook_name, hook_impls, kwargs):
+        pass
+
+    undo = sim.pm.add_hookcall_monitoring(before, after)
+    return calls, undo
+
+
+def test_absent_plugin_is_never_registered_or_called(no_gravity_scene):
+    sim = Simulation(no_gravity_scene())
+    calls, undo = record_hooks(sim)
+    try:
+        for _ in range(3):
+            sim.step()
+    finally:
+        undo()
+    assert sim.pm.get_plugin("gravity") is None
+    assert sim.state.step == 3
+    names = {n for _, impls in calls for n in impls}
+    assert "gravity" not in names
+    assert {n for n, _ in sim.pm.list_name_plugin()} == {"core", "walls", "shifting"}
+    # the hooks of a step were called, with the plugins that implement them
+    forces = [impls for h, impls in calls if h == "sph_forces"]
+    assert len(forces) == 3
+    disp = [impls for h, impls in calls if h == "sph_displacement"]
+    assert disp == [["shifting"]] * 3
+
+
+def test_present_plugin_is_called_every_step(no_gravity_scene):
+    sim = Simulation(no_gravity_scene(physics=[Gravity((0.0, -1.0))]))
+    calls, undo = record_hooks(sim)
+    try:
+        for _ in range(4):
+            sim.step()
+    finally:
+        undo()
+    assert sim.pm.get_plugin("gravity") is not None
+    forces = [impls for h, impls in calls if h == "sph_forces"]
+    assert len(forces) == 4
+    assert all("gravity" in impls for impls in forces)
+    assert all("gravity" in impls for h, impls in calls if h == "sph_dt_limit")
+
+
+def test_fields_allocated_only_when_declared(no_gravity_scene):
+    from sphframe import Fluid
+
+    sim = Simulation(no_gravity_scene())
+    assert not sim.state.has("mu")
+    with pytest.raises(KeyError, match="no field 'mu'"):
+        sim.state["mu"]
+    assert sim.state.has("wall_normal")          # declared by walls
+    viscous = Simulation(no_gravity_scene(physics=["viscosity"],
+                                          fluids=[Fluid("water", rho=1.0, mu=0.1)]))
+    assert viscous.state.has("mu")
+    np.testing.assert_array_equal(viscous.state["mu"][: viscous.state.n_fluid], 0.1)
+    assert viscous.state["mu"].shape == (viscous.state.n,)
+
+
+def test_misspelled_hook_is_rejected(no_gravity_scene):
+    class Typo(Plugin):
+        name = "typo"
+
+        @hookimpl
+        def sph_forcez(self, acc):
+            acc += 1.0
+
+    with pytest.raises(pluggy.PluginValidationError, match="sph_forcez"):
+        no_gravity_scene(physics=[Typo()])
+
+
+def test_hook_with_unknown_argument_is_rejected(no_gravity_scene):
+    class BadArg(Plugin):
+        name = "badarg"
+
+        @hookimpl
+        def sph_forces(self, accel):
+            pass
+
+    with pytest.raises(pluggy.PluginValidationError, match="accel"):
+        no_gravity_scene(physics=[BadArg()])
+
+
+class ExtraForce(Plugin):
+    """A constant body acceleration along x, added on top of whatever else acts."""
+
+    name = "extraforce"
+
+    def __init__(self, fx=1.0):
+        self.fx = float(fx)
+
+    def params(self):
+        return {"fx": self.fx}
+
+    @hookimpl
+    def sph_forces(self, acc):
+        acc[:, 0] += self.fx
+
+
+@pytest.fixture
+def extraforce():
+    """Register ``extraforce`` (fx = 4) for the test and always unregister it."""
+    sphframe.register_plugin("extraforce", lambda: ExtraForce(4.0))
+    try:
+        yield 4.0
+    finally:
+        unregister_plugin("extraforce")
+    assert "extraforce" not in known_plugins()
+
+
+def test_registered_plugin_is_known_by_name(extraforce, no_gravity_scene):
+    assert "extraforce" in known_plugins()
+    assert "extraforce" in sphframe.known_plugins()
+    sc = no_gravity_scene(physics=["extraforce"])
+    assert isinstance(sc.plugin("extraforce"), ExtraForce)
+
+
+def test_register_plugin_rejects_empty_name():
+    with pytest.raises(ValueError, match="non-empty string"):
+        sphframe.register_plugin("", ExtraForce)
+
+
+def test_third_party_force_drives_poiseuille(extraforce, tmp_path):
+    case = get_case("poiseuille")
+    F = 4.0
+    fx = extraforce
+    sim, ds, _ = case.run(20, force=F, extra_physics=("extraforce",),
+                          out=tmp_path / "p.nc")
+    assert sim.pm.get_plugin("extraforce") is not None
+    assert json.loads(ds.attrs["plugins"])["extraforce"] == {"fx": fx}
+    tol = case.tolerance(20)
+    assert tol == 0.03
+    err_total, _, _ = case.evaluate(ds, sim.scene, force=F + fx)
+    err_gravity_only, _, _ = case.evaluate(ds, sim.scene, force=F)
+    assert err_total <= tol                   # measured 8.7e-3
+    assert err_gravity_only > 0.5             # the flow is twice the gravity-only one
+    assert case.evaluate(ds, sim.scene)[0] == err_gravity_only   # meta force = F
+
+
+# ---- requires / provides ordering -----------------------------------------------------
+
+class Field(Plugin):
+    def __init__(self, name, requires=(), provides=(), log=None):
+        self.name = name
+        self.requires = tuple(requires)
+        self.provides = tuple(provides)
+        self.log = log
+
+    @hookimpl
+    def sph_declare_fields(self, scene):
+        return [FieldSpec(f, owner=self.name) for f in self.provides]
+
+    @hookimpl
+    def sph_auxiliary(self, state):
+        if self.log is not None:
+            self.log.append(self.name)
+
+
+@pytest.mark.parametrize("perm", [(0, 1, 2), (2, 1, 0), (1, 2, 0), (2, 0, 1)])
+def test_order_plugins_puts_providers_first(perm):
+    colour = Field("colour", provides=["c"])
+    curvature = Field("curvature", requires=["c"], provides=["kappa"])
+    tension = Field("tension", requires=["kappa", "c"])
+    given = [(colour, curvature, tension)[k] for k in perm]
+    names = [p.name for p in order_plugins(given)]
+    assert sorted(names) == ["colour", "curvature", "tension"]
+    assert names.index("colour") < names.index("curvature") < names.index("tension")
+
+
+def test_order_plugins_keeps_independent_plugins_in_list_order():
+    a, b, c = Field("a"), Field("b"), Field("c")
+    assert [p.name for p in order_plugins([c, a, b])] == ["c", "a", "b"]
+
+
+def test_order_plugins_rejects_cycles():
+    a = Field("a", requires=["y"], provides=["x"])
+    b = Field("b", requires=["x"], provides=["y"])
+    with pytest.raises(ValueError, match="cycle") as e:
+        order_plugins([a, b])
+    assert "a" in str(e.value) and "b" in str(e.value)
+
+
+def test_order_plugins_rejects_two_providers():
+    with pytest.raises(ValueError, match="field 'c' is provided by both 'p1' and 'p2'"):
+        order_plugins([Field("p1", provides=["c"]), Field("p2", provides=["c"])])
+
+
+def test_provider_auxiliary_runs_before_consumer(no_gravity_scene):
+    log = []
+    consumer = Field("consumer", requires=["c"], log=log)
+    provider = Field("provider", provides=["c"], log=log)
+    sim = Simulation(no_gravity_scene(physics=[consumer, provider]))
+    assert sim.state.has("c")
+    log.clear()
+    sim.step()
+    sim.step()
+    assert log == ["provider", "consumer"] * 2
+
+
+def test_missing_required_field_is_reported(no_gravity_scene):
+    with pytest.raises(ValueError, match="plugin 'needy' requires field 'colour', which no "
+                                         "plugin of the scene declares"):
+        Simulation(no_gravity_scene(physics=[Field("needy", requires=["colour"])]))

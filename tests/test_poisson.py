@@ -1,0 +1,220 @@
+"""PPE assembly ``A = -V L`` with ``L_i(phi) = 2 sum_j V_j beta_ij F_ij (phi_i - phi_j)`` and
+its AMG-preconditioned CG solver, against manufactured solutions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from sphframe.geometry import Box, lattice, wall_layers, wall_particles
+from sphframe.integrator import lattice_volume
+from sphframe.kernel import smoothing_length, w0
+from sphframe.neighbours import Neighbours, Space
+from sphframe.operators import number_density
+from sphframe.poisson import AMGSolver, SolveFailed, assemble
+
+
+def wave(x):
+    return np.sin(2 * np.pi * x[:, 0]) * np.sin(2 * np.pi * x[:, 1])
+
+
+def lap_wave(x):
+    return -8 * np.pi**2 * wave(x)
+
+
+def offdiag(a):
+    o = sp.csr_matrix(a, copy=True)
+    o.setdiag(0.0)
+    o.eliminate_zeros()
+    return o
+
+
+@pytest.mark.parametrize("n, tol", [(20, 0.06), (30, 0.035), (40, 0.025)])
+def test_operator_approximates_laplacian_periodic(make_cloud, n, tol):
+    # measured 4.8e-2, 2.7e-2, 1.9e-2: a factor-2 slip in the coefficient gives ~1 (or 0.5)
+    c = make_cloud(n, periodic=True)
+    a, rhs = assemble(c.nbrs, c.vol, np.ones(c.n), c.n)
+    approx = (a @ wave(c.x)) / (-c.vol)
+    exact = lap_wave(c.x)
+    assert np.abs(approx - exact).max() / np.abs(exact).max() < tol
+    assert np.all(rhs == 0.0)                       # pure Neumann: nothing moves to the RHS
+
+
+def test_operator_scales_with_beta(make_cloud):
+    c = make_cloud(20, periodic=True)
+    a1, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n)
+    a3, _ = assemble(c.nbrs, c.vol, np.full(c.n, 3.0), c.n)
+    assert abs(a3 - 3.0 * a1).max() < 1e-12 * abs(a1).max()
+
+
+def test_entries_follow_the_formula(make_cloud, pairs_of):
+    c = make_cloud(16, jitter=0.2, seed=21, periodic=True)
+    rng = np.random.default_rng(0)
+    beta = rng.uniform(0.5, 2.0, c.n)
+    a, _ = assemble(c.nbrs, c.vol, beta, c.n)
+    a = a.tocsr()
+    nb = c.nbrs
+    for (i, j), k in list(pairs_of(nb).items())[::37]:
+        bij = 2 * beta[i] * beta[j] / (beta[i] + beta[j])
+        assert a[i, j] == pytest.approx(2 * c.vol[i] * c.vol[j] * bij * nb.f[k], rel=1e-12)
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.2])
+def test_matrix_is_a_symmetric_m_matrix_with_zero_row_sums(make_cloud, jitter):
+    c = make_cloud(24, jitter=jitter, seed=22, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n)
+    scale = abs(a).max()
+    assert abs(a - a.T).max() <= 1e-12 * scale
+    assert np.abs(np.asarray(a.sum(axis=1)).ravel()).max() <= 1e-12 * scale
+    assert np.all(a.diagonal() > 0)
+    o = offdiag(a)
+    assert o.nnz > 10 * c.n
+    assert o.data.max() <= 0.0
+    # the sparsity pattern is the neighbour graph plus the diagonal
+    assert a.nnz == c.nbrs.n_pairs + c.n
+    assert a.has_sorted_indices
+
+
+def test_variable_beta_harmonic_mean_keeps_symmetry(make_cloud, pairs_of):
+    c = make_cloud(24, jitter=0.1, seed=23, periodic=True)
+    beta = np.where(c.x[:, 0] < 0.5, 1.0, 1.0 / 1000.0)    # e.g. 1/rho for water and air
+    a, _ = assemble(c.nbrs, c.vol, beta, c.n)
+    scale = abs(a).max()
+    assert abs(a - a.T).max() <= 1e-12 * scale
+    assert np.abs(np.asarray(a.sum(axis=1)).ravel()).max() <= 1e-12 * scale
+    assert offdiag(a).data.max() <= 0.0
+    # an interface pair carries 2 b_i b_j / (b_i + b_j), dominated by the small value
+    ij = next((i, j) for (i, j) in pairs_of(c.nbrs) if beta[i] != beta[j])
+    k = pairs_of(c.nbrs)[ij]
+    hm = 2 * 1.0 * 1e-3 / (1.0 + 1e-3)
+    assert a[ij] == pytest.approx(2 * c.vol[ij[0]] * c.vol[ij[1]] * hm * c.nbrs.f[k], rel=1e-12)
+
+
+def test_pin_keeps_symmetry_and_isolates_the_pinned_row(make_cloud):
+    c = make_cloud(14, jitter=0.1, seed=24, periodic=True)
+    a0, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=7)
+    assert abs(a - a.T).max() == 0.0
+    row = a.getrow(7).toarray().ravel()
+    col = a.getcol(7).toarray().ravel()
+    assert np.count_nonzero(row) == 1 and row[7] > 0
+    assert np.count_nonzero(col) == 1
+    assert a[7, 7] == a0[7, 7]
+    # every other entry is unchanged
+    d = (a - a0).tocoo()
+    touched = (d.row == 7) | (d.col == 7) | (d.data == 0)
+    assert np.all(touched)
+    # positive definite now: the smallest eigenvalue is positive
+    lam = np.linalg.eigvalsh(a.toarray())
+    assert lam.min() > 0
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.1])
+def test_solve_recovers_manufactured_solution_up_to_a_constant(make_cloud, jitter):
+    # measured: max error 2.8e-2 (regular) and 3.0e-2 (jitter 0.1) at n = 30
+    c = make_cloud(30, jitter=jitter, seed=25, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    rhs = -c.vol * lap_wave(c.x)
+    solver = AMGSolver("test", rtol=1e-10)
+    phi = solver.solve(a, rhs, pin=0)
+    assert phi[0] == 0.0                       # the gauge of the pinned row
+    err = (phi - phi.mean()) - (wave(c.x) - wave(c.x).mean())
+    assert np.abs(err).max() < 0.04
+    assert solver.stats["solves"] == 1 and solver.stats["rebuilds"] == 1
+    assert 0 < solver.stats["last_iterations"] < 50
+    assert solver.stats["last_residual"] <= 1e-9
+    # the caller's right-hand side is not modified by the projection onto the range
+    np.testing.assert_array_equal(rhs, -c.vol * lap_wave(c.x))
+
+
+def test_solve_projects_an_incompatible_rhs(make_cloud):
+    # a constant added to the RHS is outside the range of the Neumann operator: it is
+    # projected out, so the solution is unchanged
+    c = make_cloud(20, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    rhs = -c.vol * lap_wave(c.x)
+    p1 = AMGSolver(rtol=1e-10).solve(a, rhs, pin=0)
+    p2 = AMGSolver(rtol=1e-10).solve(a, rhs + 0.3 * c.vol, pin=0)
+    np.testing.assert_allclose(p1, p2, atol=1e-8)
+
+
+def test_zero_rhs_gives_zero_and_warm_start_reuses_hierarchy(make_cloud):
+    c = make_cloud(20, jitter=0.1, seed=26, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    s = AMGSolver(rtol=1e-10)
+    assert np.all(s.solve(a, np.zeros(c.n), pin=0) == 0.0)
+    rhs = -c.vol * lap_wave(c.x)
+    p = s.solve(a, rhs, pin=0)
+    it_cold = s.stats["last_iterations"]
+    p2 = s.solve(a, rhs, x0=p, pin=0)
+    assert s.stats["rebuilds"] == 1                  # hierarchy kept
+    assert s.stats["last_iterations"] < it_cold       # a converged guess needs (almost) none
+    np.testing.assert_allclose(p2, p, atol=1e-8)
+
+
+def test_solver_reports_failure():
+    # an indefinite matrix: CG cannot converge, and the solver must say so
+    a = sp.csr_matrix(np.diag(np.r_[np.ones(60), -np.ones(60)]) + 0.01)
+    b = np.linspace(1.0, 2.0, 120)
+    s = AMGSolver("pressure", rtol=1e-12, maxiter=2)
+    with pytest.raises(SolveFailed, match="pressure solve did not converge") as e:
+        s.solve(a, b)
+    assert e.value.name == "pressure"
+    assert e.value.residual > 1e-6
+
+
+def dirichlet_box(n):
+    """Regular fluid lattice on the unit square plus 4 layers of Dirichlet particles."""
+    dx = 1.0 / n
+    h = smoothing_length(dx)
+    dom = Box(1.0, 1.0)
+    xf = lattice(dom, dx)
+    layers = wall_layers(h, dx)
+    xb, _ = wall_particles(dom, dx, layers, {"left", "right", "bottom", "top"})
+    x = np.concatenate([xf, xb])
+    nf = xf.shape[0]
+    m = (layers + 2) * dx
+    space = Space(lo=np.full(2, -m), hi=np.full(2, 1 + m), period=np.zeros(2))
+    nb = Neighbours(space, h).build(x, nf)
+    psi = np.empty(nf)
+    number_density(nb.offsets, nb.j, nb.w, w0(h), psi)
+    vol = np.full(x.shape[0], lattice_volume(dx, h))
+    vol[:nf] = 1.0 / psi
+    dirichlet = np.zeros(x.shape[0], dtype=bool)
+    dirichlet[nf:] = True
+    return x, nf, nb, vol, dirichlet
+
+
+def test_dirichlet_reproduces_linear_solution():
+    x, nf, nb, vol, dirichlet = dirichlet_box(20)
+    phi = 1.0 + 2.0 * x[:, 0] - 3.0 * x[:, 1]
+    a, rhs = assemble(nb, vol, np.ones(x.shape[0]), nf, dirichlet=dirichlet, bvalue=phi)
+    assert abs(a - a.T).max() <= 1e-12 * abs(a).max()
+    assert np.any(rhs != 0.0)
+    rowsum = np.asarray(a.sum(axis=1)).ravel()
+    # rows next to the boundary keep their boundary coupling on the diagonal: SPD
+    assert rowsum.min() > -1e-12 * abs(a).max() and rowsum.max() > 0
+    sol = AMGSolver(rtol=1e-12).solve(a, rhs)          # no pin needed
+    np.testing.assert_allclose(sol, phi[:nf], rtol=0, atol=1e-9)
+
+
+def test_dirichlet_quadratic_solution():
+    # lap phi = 6; measured max error 4.9e-3 (the lattice moment bias of the operator)
+    x, nf, nb, vol, dirichlet = dirichlet_box(20)
+    phi = x[:, 0] ** 2 + 2 * x[:, 1] ** 2
+    a, rhs = assemble(nb, vol, np.ones(x.shape[0]), nf, dirichlet=dirichlet, bvalue=phi)
+    sol = AMGSolver(rtol=1e-12).solve(a, rhs - vol[:nf] * 6.0)
+    assert np.abs(sol - phi[:nf]).max() < 1e-2
+
+
+def test_neumann_boundary_neighbours_drop_out():
+    # without the Dirichlet flag the same boundary particles contribute nothing
+    x, nf, nb, vol, dirichlet = dirichlet_box(20)
+    a_n, rhs_n = assemble(nb, vol, np.ones(x.shape[0]), nf)
+    assert np.all(rhs_n == 0.0)
+    assert np.abs(np.asarray(a_n.sum(axis=1)).ravel()).max() <= 1e-12 * abs(a_n).max()
+    a_d, _ = assemble(nb, vol, np.ones(x.shape[0]), nf, dirichlet=dirichlet,
+                      bvalue=np.zeros(x.shape[0]))
+    assert abs(offdiag(a_n) - offdiag(a_d)).max() == 0.0
+    assert np.all(a_d.diagonal() >= a_n.diagonal())
