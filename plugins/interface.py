@@ -80,6 +80,10 @@ class Interface(Plugin):
             out["capillary_number"] = (dg.capillary_number(self._mu, vmax, self._gamma), "1",
                                        "spurious-current capillary number mu |v|max / gamma")
         if state.has("colour"):
-            out["colour_area"] = (dg.colour_area(vol, state["colour"][:nf]), "m2",
+            col = state["colour"][:nf]
+            out["colour_area"] = (dg.colour_area(vol, col), "m2",
                                   "area from the colour function, sum V C")
+            out["interface_radius_cv"] = (dg.band_radius_spread(x, col, c), "1",
+                                          "std/mean of the distance of interface-band "
+                                          "particles (0.3 < C < 0.7) from the centroid")
         return out

@@ -70,3 +70,13 @@ def pressure_jump(x, p, vol, inside, radius, band):
 def capillary_number(mu, vmax, gamma) -> float:
     """Spurious-current measure ``Ca = mu |v|max / gamma``."""
     return float(mu * vmax / gamma) if gamma > 0 else float("nan")
+
+
+def band_radius_spread(x, colour, center, lo=0.3, hi=0.7) -> float:
+    """Coefficient of variation of the distance from ``center`` of the particles in the
+    interface band ``lo < C < hi``: about 0 for a circle (0.1 for a square)."""
+    sel = (colour > lo) & (colour < hi)
+    if sel.sum() < 3:
+        return float("nan")
+    r = np.hypot(x[sel, 0] - center[0], x[sel, 1] - center[1])
+    return float(r.std() / r.mean())

@@ -29,7 +29,14 @@ from .hookspecs import hookimpl
 from .kernel import SUPPORT, kernel_values, w0
 from .neighbours import Neighbours, Space
 from .operators import correction_tensors, number_density
-from .poisson import AMGSolver, assemble, flux_divergence, pressure_acceleration
+from .operators import shepard_fluid
+from .poisson import (
+    AMGSolver,
+    assemble,
+    flux_divergence,
+    interface_inverse_density,
+    pressure_acceleration,
+)
 from .state import CORE_FIELDS, ParticleState
 from .timestep import choose_dt
 
@@ -120,6 +127,9 @@ class Simulation:
         st.vol[nf:] = lattice_volume(dx, h)
         self._psi0 = 1.0 / st.vol[nf] if st.n_boundary else 1.0 / lattice_volume(dx, h)
         self._beta = float(scene.volume_relaxation)
+        self._multi_density = len({f.rho for f in scene.fluids}) > 1
+        self._rho_s = st.rho.copy()
+        self._pair_buf = None
         self.state = st
 
         margin = (wall_layers(h, dx) + 2) * dx
@@ -237,9 +247,16 @@ class Simulation:
         t2 = time.perf_counter()
         dt, reason = choose_dt(st, self.scene.cfl, hook.sph_dt_limit(state=st),
                                self.scene.dt_max, acc)
-        if self._t_stop is not None and st.t + dt > self._t_stop - 1e-12 * max(dt, 1.0):
-            dt = self._t_stop - st.t
-            reason = "output time"
+        dt_natural = dt
+        if self._t_stop is not None:
+            # reach the output time in equal steps, never with a sliver: the pressure of a
+            # very short step is dominated by the 1/dt cleaning of the old divergence
+            remaining = self._t_stop - st.t
+            n_left = max(1, math.ceil(remaining / dt - 1e-9))
+            if n_left <= 2:
+                dt = remaining / n_left
+                if n_left == 1:
+                    reason = "output time"
         st.dt, st.dt_reason = dt, reason
         v = st.v
         self._vold[:] = v[:nf]
@@ -256,18 +273,21 @@ class Simulation:
         nb = self._geometry()
         t3b = time.perf_counter()
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
-        a, _ = assemble(nb, st.vol, 1.0 / st.rho, nf, pin=0)
+        inv_rho = self._inverse_density_pairs(nb)
+        a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
         src = self._div / dt
         if self._beta > 0.0:
-            # density invariance: relax the number density back to the lattice value
+            # density invariance: relax the number density back to the lattice value, a
+            # fraction beta per natural step (a step shortened to hit an output time
+            # relaxes proportionally less)
             psi = self._psi
-            src += self._beta * (self._psi0 - psi) / (psi * dt * dt)
+            src += self._beta * (self._psi0 - psi) / (psi * dt * dt_natural)
         rhs = -st.vol[:nf] * src
         t3 = time.perf_counter()
         p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
         st.p[:nf] = p - self._gauge(p)
         t4 = time.perf_counter()
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.rho, st.p,
+        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_rho, st.p,
                               st.info["b_fluid"], nf, self._ap)
         v[:nf] += dt * self._ap
         # final positions (eq. 23)
@@ -282,6 +302,17 @@ class Simulation:
         self.timers["ppe_assemble"] += (t3a - t2) + (t3 - t3b)
         self.timers["ppe_solve"] += t4 - t3
         self.timers["update"] += t5 - t4
+
+    def _inverse_density_pairs(self, nb):
+        """Per-pair ``1/rho_ij`` for the projection (path average across interfaces)."""
+        st = self.state
+        if self._pair_buf is None or self._pair_buf.shape[0] < nb.n_pairs:
+            self._pair_buf = np.empty(int(nb.n_pairs * 1.2) + 16)
+        out = self._pair_buf[: nb.n_pairs]
+        if self._multi_density:
+            shepard_fluid(nb.offsets, nb.j, nb.w, self._w0, st.rho, st.n_fluid, self._rho_s)
+        interface_inverse_density(nb.offsets, nb.j, st.rho, self._rho_s, st.n_fluid, out)
+        return out
 
     def _gauge(self, p):
         st = self.state

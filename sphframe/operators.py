@@ -151,3 +151,18 @@ def shepard(offsets, j, w, w0, vol, phi, out):
             num += w[k] * phi[j[k]]
             den += w[k]
         out[i] = num / den
+
+
+@nb.njit(parallel=True, cache=True)
+def shepard_fluid(offsets, j, w, w0, phi, n_fluid, out):
+    """Shepard smoothing over fluid neighbours only (boundary particles ignored)."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        num = w0 * phi[i]
+        den = w0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_fluid:
+                num += w[k] * phi[jj]
+                den += w[k]
+        out[i] = num / den

@@ -36,7 +36,54 @@ def _row_counts(offsets, j, n_fluid, counts):
 
 
 @nb.njit(parallel=True, cache=True)
-def _fill(offsets, j, f, vol, beta, n_fluid, dirichlet, bvalue, pin, indptr, indices, data,
+def interface_inverse_density(offsets, j, rho, rho_s, n_fluid, out):
+    """Per-pair ``1/rho_ij`` for fluid pairs, with ``rho_ij`` the density averaged along the
+    segment ``i -> j``.
+
+    For a pair of one density this is ``1/rho``. Across a density interface the interface
+    is placed on the segment where the smoothed density ``rho_s`` crosses the mean of the
+    two densities (fraction ``s`` from ``i``), and ``rho_ij = s rho_i + (1 - s) rho_j``:
+    the exact path average for a planar interface, so a pressure whose slope jumps with
+    the density (fluids at rest under gravity) is in discrete balance. It is symmetric
+    (``s_ji = 1 - s_ij``). Boundary pairs get ``1/rho_i``.
+    """
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        ri = rho[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                out[k] = 1.0 / ri
+                continue
+            rj = rho[jj]
+            if rj == ri:
+                out[k] = 1.0 / ri
+                continue
+            d = rho_s[jj] - rho_s[i]
+            sfrac = 0.5
+            if d != 0.0:
+                sfrac = (0.5 * (ri + rj) - rho_s[i]) / d
+                sfrac = min(max(sfrac, 0.0), 1.0)
+            out[k] = 1.0 / (sfrac * ri + (1.0 - sfrac) * rj)
+
+
+@nb.njit(parallel=True, cache=True)
+def harmonic_pair_coefficients(offsets, j, beta, n_fluid, out):
+    """Per-pair harmonic mean ``2 b_i b_j / (b_i + b_j)`` (boundary pairs: ``b_i``)."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        bi = beta[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                out[k] = bi
+            else:
+                bj = beta[jj]
+                out[k] = 2.0 * bi * bj / (bi + bj) if bi + bj != 0.0 else 0.0
+
+
+@nb.njit(parallel=True, cache=True)
+def _fill(offsets, j, f, vol, cpair, n_fluid, dirichlet, bvalue, pin, indptr, indices, data,
           rhs):
     n = offsets.shape[0] - 1
     for i in nb.prange(n):
@@ -44,29 +91,30 @@ def _fill(offsets, j, f, vol, beta, n_fluid, dirichlet, bvalue, pin, indptr, ind
         indices[pos] = i
         diag = 0.0
         acc = 0.0
-        bi = beta[i]
         vi = vol[i]
         q = pos + 1
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             if jj < n_fluid:
-                bj = beta[jj]
-                bij = 2.0 * bi * bj / (bi + bj)
-                c = 2.0 * vi * vol[jj] * bij * f[k]     # negative
+                c = 2.0 * vi * vol[jj] * cpair[k] * f[k]     # negative
                 indices[q] = jj
                 data[q] = 0.0 if (i == pin or jj == pin) else c
                 q += 1
                 diag -= c
             elif dirichlet[jj]:
-                c = 2.0 * vi * vol[jj] * bi * f[k]
+                c = 2.0 * vi * vol[jj] * cpair[k] * f[k]
                 diag -= c
                 acc -= c * bvalue[jj]
         data[pos] = diag
         rhs[i] = acc
 
 
-def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1):
+def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair_coef=None):
     """Matrix ``A = -V L`` over fluid rows and the Dirichlet contribution to the RHS.
+
+    ``beta`` is the per-particle coefficient (harmonic mean between particles); or pass
+    ``pair_coef``, one coefficient per neighbour pair (e.g. from
+    :func:`interface_inverse_density`), and ``beta=None``.
 
     ``dirichlet``/``bvalue`` are per-particle arrays (only boundary entries are read);
     omit them for a pure-Neumann problem. ``pin >= 0`` removes the constant null space of
@@ -75,6 +123,9 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1):
     constant while the matrix stays symmetric positive definite.
     """
     n_all = vol.shape[0]
+    if pair_coef is None:
+        pair_coef = np.empty(nbrs.n_pairs)
+        harmonic_pair_coefficients(nbrs.offsets, nbrs.j, beta, n_fluid, pair_coef)
     if dirichlet is None:
         dirichlet = np.zeros(n_all, dtype=np.bool_)
         bvalue = np.zeros(n_all)
@@ -86,7 +137,7 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1):
     indices = np.empty(nnz, dtype=np.int64)
     data = np.empty(nnz)
     rhs = np.empty(n_fluid)
-    _fill(nbrs.offsets, nbrs.j, nbrs.f, vol, beta, n_fluid, dirichlet, bvalue, pin,
+    _fill(nbrs.offsets, nbrs.j, nbrs.f, vol, pair_coef, n_fluid, dirichlet, bvalue, pin,
           indptr, indices, data, rhs)
     a = sp.csr_matrix((data, indices.astype(np.int32), indptr.astype(np.int32)),
                       shape=(n_fluid, n_fluid))
@@ -119,24 +170,25 @@ def flux_divergence(offsets, j, rx, ry, f, vol, u, n_fluid, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def pressure_acceleration(offsets, j, rx, ry, f, vol, rho, p, binv_fluid, n_fluid, out):
+def pressure_acceleration(offsets, j, rx, ry, f, vol, inv_rho_pair, p, binv_fluid, n_fluid,
+                          out):
     """``-(1/rho) grad p`` with the corrected gradient over fluid neighbours (eq. 7, 22).
 
-    The pair weight ``2/(rho_i + rho_j)`` in place of ``1/rho_i`` keeps the light phase
-    from feeling the heavy phase's pressure gradient at large density ratios; for one
-    density it is exactly the corrected gradient divided by ``rho``.
+    Each pair's pressure difference is divided by the pair's path-averaged density
+    (:func:`interface_inverse_density`) rather than by ``rho_i``: the light phase does not
+    feel the heavy phase's pressure gradient at large density ratios, and the operator is
+    the one of the pressure equation. For one density it is the corrected gradient / rho.
     """
     n = offsets.shape[0] - 1
     for i in nb.prange(n):
         gx = 0.0
         gy = 0.0
         pi = p[i]
-        ri = rho[i]
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             if jj >= n_fluid:
                 continue
-            c = vol[jj] * (p[jj] - pi) * f[k] * 2.0 / (ri + rho[jj])
+            c = vol[jj] * (p[jj] - pi) * f[k] * inv_rho_pair[k]
             gx += c * rx[k]
             gy += c * ry[k]
         out[i, 0] = -(binv_fluid[i, 0, 0] * gx + binv_fluid[i, 0, 1] * gy)

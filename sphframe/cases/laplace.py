@@ -79,9 +79,13 @@ class Laplace(Case):
         dp, drift = window_mean(ds, "pressure_jump")
         ca = float(np.nanmax(ds["capillary_number"].values[-5:]))
         a = ds["drop_area"].values
+        r_eff = float(np.sqrt(a[0] / np.pi))
         return dp, m["gamma"] / m["r"], {
             "steady": bool(drift < 2e-3), "dp_drift": drift, "capillary_number": ca,
-            "area_change": float(a[-1] / a[0] - 1.0)}
+            "area_change": float(a[-1] / a[0] - 1.0),
+            # the lattice drop's own radius: its area is not exactly pi r^2
+            "rel_error_vs_lattice_radius": float(abs(dp - m["gamma"] / r_eff)
+                                                 / (m["gamma"] / r_eff))}
 
     def tolerance(self, nx):
         # from the convergence table: 2.0 % at nx = 40, below 1 % from nx = 100 on
@@ -144,10 +148,11 @@ class SquareDrop(Case):
         ca = ds["colour_area"].values
         big = ds["drop_major_axis"].values
         small = ds["drop_minor_axis"].values
-        # circularity from the boundary radius spread is in the test; here the moments
+        cv = ds["interface_radius_cv"].values
         return float(a[-1] / a[0] - 1.0), 0.0, {
             "colour_area_change": float(ca[-1] / ca[0] - 1.0),
-            "final_deformation": float((big[-1] - small[-1]) / (big[-1] + small[-1]))}
+            "final_deformation": float((big[-1] - small[-1]) / (big[-1] + small[-1])),
+            "initial_radius_cv": float(cv[0]), "final_radius_cv": float(cv[-1])}
 
     def tolerance(self, nx):
         return 0.01
