@@ -83,7 +83,7 @@ class Interface(Plugin):
             col = state["colour"][:nf]
             out["colour_area"] = (dg.colour_area(vol, col), "m2",
                                   "area from the colour function, sum V C")
-            out["interface_radius_cv"] = (dg.band_radius_spread(x, col, c), "1",
-                                          "std/mean of the distance of interface-band "
-                                          "particles (0.3 < C < 0.7) from the centroid")
+        out["outline_radius_cv"] = (dg.boundary_radius_spread(x, inside, c), "1",
+                                    "std/mean of the outline radius R(theta) of the phase "
+                                    "(36 sectors)")
         return out

@@ -72,11 +72,16 @@ def capillary_number(mu, vmax, gamma) -> float:
     return float(mu * vmax / gamma) if gamma > 0 else float("nan")
 
 
-def band_radius_spread(x, colour, center, lo=0.3, hi=0.7) -> float:
-    """Coefficient of variation of the distance from ``center`` of the particles in the
-    interface band ``lo < C < hi``: about 0 for a circle (0.1 for a square)."""
-    sel = (colour > lo) & (colour < hi)
-    if sel.sum() < 3:
+def boundary_radius_spread(x, inside, center, sectors=36) -> float:
+    """Coefficient of variation of the drop's outline radius ``R(theta)``: in each of
+    ``sectors`` angular sectors around ``center`` the outermost particle of the phase.
+    About ``dx / (2 r)`` for a lattice circle; 0.11 for a square."""
+    d = x[inside] - center
+    if d.shape[0] < sectors:
         return float("nan")
-    r = np.hypot(x[sel, 0] - center[0], x[sel, 1] - center[1])
-    return float(r.std() / r.mean())
+    r = np.hypot(d[:, 0], d[:, 1])
+    k = ((np.arctan2(d[:, 1], d[:, 0]) + np.pi) / (2 * np.pi) * sectors).astype(int) % sectors
+    rmax = np.zeros(sectors)
+    np.maximum.at(rmax, k, r)
+    rmax = rmax[rmax > 0]
+    return float(rmax.std() / rmax.mean())

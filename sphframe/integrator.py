@@ -28,8 +28,7 @@ from .geometry import SIDE_AXIS, lattice, wall_layers
 from .hookspecs import hookimpl
 from .kernel import SUPPORT, kernel_values, w0
 from .neighbours import Neighbours, Space
-from .operators import correction_tensors, number_density
-from .operators import shepard_fluid
+from .operators import correction_tensors, number_density, shepard_fluid
 from .poisson import (
     AMGSolver,
     assemble,

@@ -17,7 +17,6 @@ particle volume ``V_j = 1/psi_j``. Only the fluid particles ``i < n_query`` are 
 from __future__ import annotations
 
 import numba as nb
-import numpy as np
 
 
 @nb.njit(parallel=True, cache=True)

@@ -148,7 +148,7 @@ class SquareDrop(Case):
         ca = ds["colour_area"].values
         big = ds["drop_major_axis"].values
         small = ds["drop_minor_axis"].values
-        cv = ds["interface_radius_cv"].values
+        cv = ds["outline_radius_cv"].values
         return float(a[-1] / a[0] - 1.0), 0.0, {
             "colour_area_change": float(ca[-1] / ca[0] - 1.0),
             "final_deformation": float((big[-1] - small[-1]) / (big[-1] + small[-1])),

@@ -1,0 +1,113 @@
+"""Two-phase flow and CSF surface tension (paper section 5.1) at coarse resolution."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sphframe.plugins import Walls
+
+from sphframe import Box, Circle, Fluid, Scene, Simulation, cases
+from sphframe.cases.laplace import laplace_scene, window_mean
+
+
+@pytest.fixture(scope="module")
+def laplace40():
+    return cases.get("laplace").validate(40)
+
+
+def test_laplace_jump_at_nx40(laplace40):
+    # convergence table (README): 1.4 % at nx = 40, 0.03 % at 60, 0.3 % at 100; the
+    # case's tolerance at nx < 60 is 3 %, and the run must have reached a steady jump
+    r = laplace40
+    assert r.reference == pytest.approx(1.0)
+    assert abs(r.value - 1.0) < 0.03, r.value
+    assert r.passed
+    assert r.extra["steady"], r.extra["dp_drift"]
+    # spurious currents small: capillary number well below 1 %
+    assert r.extra["capillary_number"] < 0.01
+    assert abs(r.extra["area_change"]) < 0.005
+
+
+def test_pressure_jump_linear_in_gamma():
+    # paper Fig. 2 right: dp = gamma / r at r = 0.5 m for several gamma. At nx = 30 the
+    # slope is a few % off 1 but the jumps are proportional to gamma.
+    jumps = []
+    gammas = np.array([1.0, 2.0, 4.0])
+    case = cases.get("laplace")
+    for g in gammas:
+        sim, ds, _ = case.run(30, gamma=float(g), r=0.5)
+        jumps.append(window_mean(ds, "pressure_jump")[0])
+    jumps = np.array(jumps)
+    slope, icept = np.polyfit(gammas / 0.5, jumps, 1)
+    assert slope == pytest.approx(1.0, rel=0.10)
+    assert abs(icept) < 0.02 * jumps.max()
+    np.testing.assert_allclose(jumps / gammas, jumps[0] / gammas[0], rtol=0.01)
+
+
+def test_square_drop_relaxes_to_circle_at_constant_area():
+    r = cases.get("square-drop").validate(40)
+    assert abs(r.value) < 0.01, f"area changed by {r.value:.3%}"
+    # outline radius spread: a square has 0.117, a lattice circle ~ dx/(2r) = 0.05
+    assert r.extra["initial_radius_cv"] > 0.1
+    assert r.extra["final_radius_cv"] < 0.03
+
+
+def test_single_phase_scene_never_computes_colour():
+    sc = Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1.0, mu=0.1)],
+               physics=["viscosity"], boundaries=[Walls()], dt_max=0.01)
+    sim = Simulation(sc)
+    calls = []
+    sim.pm.add_hookcall_monitoring(
+        lambda name, impls, kw: calls.append((name, [i.plugin_name for i in impls])),
+        lambda outcome, name, impls, kw: None)
+    sim.run(0.03)
+    assert not sim.state.has("colour") and not sim.state.has("curvature")
+    assert sim.pm.get_plugin("surface_tension") is None
+    aux = [impls for name, impls in calls if name == "sph_auxiliary"]
+    assert aux and all("surface_tension" not in i for i in aux)
+
+
+def test_two_phase_scene_computes_colour_every_step():
+    sc = laplace_scene(20)
+    sim = Simulation(sc)
+    calls = []
+    sim.pm.add_hookcall_monitoring(
+        lambda name, impls, kw: calls.append((name, [i.plugin_name for i in impls])),
+        lambda outcome, name, impls, kw: None)
+    ds = sim.run(0.01, 0.005)
+    n_aux = sum(1 for name, impls in calls
+                if name == "sph_auxiliary" and "surface_tension" in impls)
+    assert n_aux == sim.state.step
+    col = ds.colour.values[-1]
+    ph = ds.phase.values
+    # colour is 1 deep in the drop, 0 far outside, and in between at the interface
+    x = ds.position.values[-1]
+    rr = np.hypot(x[:, 0] - 0.02, x[:, 1] - 0.02)
+    assert np.all(col[(ph == 1) & (rr < 0.003)] == pytest.approx(1.0))
+    assert np.all(col[rr > 0.017] == pytest.approx(0.0))
+
+
+def test_surface_tension_requires_two_fluids():
+    from sphframe.plugins import SurfaceTension
+
+    with pytest.raises(ValueError, match="surface_tension: the scene has one fluid"):
+        Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1.0)],
+              physics=[SurfaceTension(0.1)], boundaries=[Walls()])
+    with pytest.raises(ValueError, match="gamma"):
+        SurfaceTension(-1.0)
+
+
+def test_curvature_of_a_circle():
+    # kappa * r close to 1 where the force acts (|grad C|-weighted over the band)
+    r = 0.3
+    sc = Scene(domain=Box(1.0, 1.0), dx=1 / 40,
+               fluids=[Fluid("b", rho=1.0, mu=0.1),
+                       Fluid("d", rho=1.0, mu=0.1, region=Circle((0.5, 0.5), r))],
+               physics=["viscosity", "surface_tension"], boundaries=[Walls()])
+    st = Simulation(sc).state
+    nf = st.n_fluid
+    g = np.hypot(*st["colour_gradient"][:nf].T) * st.vol[:nf]
+    k = st["curvature"][:nf]
+    assert (k * g).sum() / g.sum() * r == pytest.approx(1.0, abs=0.03)
+    # the force band integrates to the whole jump: sum V |grad C| / (2 pi r) ~ 1
+    assert g[k != 0].sum() / (2 * np.pi * r) == pytest.approx(1.0, abs=0.03)
