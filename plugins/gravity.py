@@ -23,7 +23,8 @@ class Gravity(Plugin):
         try:
             gx, gy = (float(c) for c in g)
         except (TypeError, ValueError):
-            raise ValueError(f"gravity: g must be a 2-vector (gx, gy) in m s-2, got {g!r}") from None
+            raise ValueError(f"gravity: g must be a 2-vector (gx, gy) in m s-2, "
+                             f"got {g!r}") from None
         check_number("gravity", "g[0]", gx)
         check_number("gravity", "g[1]", gy)
         self.g = np.array([gx, gy])

@@ -3,9 +3,9 @@
 Each step: colour ``c = 1`` on the particles of the dispersed fluid(s) (every fluid with a
 ``region``), 0 on the bulk fluid; smoothed colour ``C`` (eq. 13, fluid neighbours); its
 corrected gradient; unit normals ``n = grad C / |grad C|`` only where
-``|grad C| > normal_threshold / h``; curvature ``kappa = -div n`` from reliable normals only, then spread over the whole band as
-the ``|grad C|``-weighted mean of the reliable values nearby; force density
-``f = gamma kappa grad C``.
+``|grad C| > normal_threshold / h``; curvature ``kappa = -div n`` from reliable normals
+only, then spread over the whole band as the ``|grad C|``-weighted mean of the reliable
+values nearby; force density ``f = gamma kappa grad C``.
 
 The threshold defaults to 0.05/h. Across the interface ``|grad C|`` peaks near ``0.3/h``
 (C rises from 0 to 1 over about two smoothing lengths each side); far from it the colour of
