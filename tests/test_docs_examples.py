@@ -1,0 +1,45 @@
+"""The README's code blocks and the example scripts run and produce what they say."""
+
+from __future__ import annotations
+
+import re
+import runpy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sphframe
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_code_blocks_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert len(blocks) >= 2
+    ns: dict = {}
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), ns)
+    out = capsys.readouterr().out.splitlines()
+    # the first block prints the pressure jump of a drop with gamma / r = 1 Pa
+    assert float(out[0]) == pytest.approx(1.0, abs=0.05)
+    assert (tmp_path / "run.nc").exists()
+
+
+@pytest.mark.parametrize("name, nc", [("couette", "couette.nc"), ("poiseuille", "poiseuille.nc"),
+                                      ("hydrostatic", "hydrostatic.nc"),
+                                      ("taylor_green", "taylor_green.nc"),
+                                      ("laplace", "laplace.nc")])
+def test_example_runs_and_writes_history(name, nc, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    runpy.run_path(str(ROOT / "examples" / f"{name}.py"), run_name="__main__")
+    text = capsys.readouterr().out
+    ds = sphframe.open_history(tmp_path / nc)
+    assert ds.sizes["time"] >= 2 and np.all(np.isfinite(ds.velocity.values))
+    ds.close()
+    if name in ("couette", "poiseuille"):
+        errs = [float(m) for m in re.findall(r"u_exact\|(?: / U)? = ([-+0-9.e]+)", text)]
+        assert len(errs) == ds.sizes["time"] - 1 and max(errs) < 0.02, text
+    if name == "hydrostatic":
+        assert float(re.search(r"\(rho g H\) = ([-+0-9.e]+)", text).group(1)) < 1e-6
