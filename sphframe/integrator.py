@@ -25,12 +25,14 @@ import numpy as np
 
 from . import registry
 from .geometry import SIDE_AXIS, lattice, wall_layers
+from .guards import SimulationDiverged, check_state
 from .hookspecs import hookimpl
 from .kernel import SUPPORT, kernel_values, w0
 from .neighbours import Neighbours, Space
 from .operators import correction_tensors, number_density, shepard_fluid
 from .poisson import (
     AMGSolver,
+    SolveFailed,
     assemble,
     flux_divergence,
     interface_inverse_density,
@@ -155,6 +157,8 @@ class Simulation:
                        "ppe_assemble": 0.0, "ppe_solve": 0.0, "update": 0.0, "output": 0.0}
         hook.sph_configure(scene=scene, state=st)
         self._ref_mask_side = scene.pressure_reference
+        self._good = None
+        self.dt_floor = 0.0
         self._geometry()
         self._fresh = True
         hook.sph_auxiliary(state=st, nbrs=self.nbrs)
@@ -227,7 +231,50 @@ class Simulation:
         return nb
 
     def step(self) -> None:
-        """Advance one time step."""
+        """Advance one time step; raise :class:`SimulationDiverged` if a guard trips.
+
+        After a trip the state is rolled back to the last good step."""
+        self._keep_good()
+        try:
+            self._advance()
+        except SolveFailed as exc:
+            st = self.state
+            err = SimulationDiverged("pressure solve", st.step + 1, st.t + st.dt, str(exc),
+                                     cause="the pressure equation lost conditioning "
+                                           "(particles clustered or a huge density ratio)",
+                                     suggestion="reduce dt (cfl or dt_max) or refine dx")
+            self._restore_good()
+            raise err from exc
+        try:
+            check_state(self)
+        except SimulationDiverged:
+            self._restore_good()
+            raise
+        if self.dt_floor == 0.0:
+            self.dt_floor = self.scene.dt_min or 1e-6 * self.state.dt
+
+    def _keep_good(self):
+        st = self.state
+        nf = st.n_fluid
+        if self._good is None:
+            self._good = {n: st.arrays[n][:nf].copy() for n in st.arrays}
+            self._good_ids = st.ids.copy()
+        for n, a in self._good.items():
+            a[:] = st.arrays[n][:nf]
+        self._good_ids[:] = st.ids
+        self._good_scalars = (st.t, st.step, st.dt, st.dt_reason)
+
+    def _restore_good(self):
+        st = self.state
+        nf = st.n_fluid
+        for n, a in self._good.items():
+            st.arrays[n][:nf] = a
+        st.ids[:] = self._good_ids
+        st.t, st.step, st.dt, st.dt_reason = self._good_scalars
+        self.ppe.invalidate()
+        self._fresh = False
+
+    def _advance(self) -> None:
         st = self.state
         hook = self.pm.hook
         nf = st.n_fluid
@@ -244,8 +291,11 @@ class Simulation:
         acc[:] = 0.0
         hook.sph_forces(state=st, nbrs=nb, acc=acc)
         t2 = time.perf_counter()
-        dt, reason = choose_dt(st, self.scene.cfl, hook.sph_dt_limit(state=st),
-                               self.scene.dt_max, acc)
+        if self.scene.dt_fixed is not None:
+            dt, reason = self.scene.dt_fixed, "dt_fixed"
+        else:
+            dt, reason = choose_dt(st, self.scene.cfl, hook.sph_dt_limit(state=st),
+                                   self.scene.dt_max, acc)
         dt_natural = dt
         if self._t_stop is not None:
             # reach the output time in equal steps, never with a sliver: the pressure of a
@@ -392,7 +442,13 @@ class Simulation:
                 next_out = min(t_start + n_out * output_every, t_end)
                 self._t_stop = next_out
                 while self.state.t < next_out * (1 - 1e-12):
-                    self.step()
+                    try:
+                        self.step()
+                    except SimulationDiverged as exc:
+                        # the state is the last good step: keep it in full, then stop
+                        writer.write(self.diagnostics())
+                        writer.set_attr("stopped", str(exc))
+                        raise exc.with_history(out) from None
                     steps += 1
                     bar.update(self.state)
                     if max_steps is not None and steps >= max_steps:

@@ -100,6 +100,14 @@ class Scene:
         Courant number in ``dt = cfl h / |v|max`` (paper: 0.25), in (0, 1].
     dt_max : float, optional
         Upper bound on the time step (s).
+    dt_min : float, optional
+        A step shorter than this stops the run (``SimulationDiverged``); default a millionth
+        of the first step.
+    dt_fixed : float, optional
+        Use this time step whatever the stability limits say (time-step studies; the
+        guards still watch the run).
+    max_kinetic_energy : float, optional
+        Kinetic energy per unit depth (J m-1) above which the run stops.
     volume_relaxation : float
         Fraction in [0, 1] of the particle number-density error removed per step by an
         extra source in the pressure equation (density invariance); 0 is the paper's purely
@@ -118,6 +126,9 @@ class Scene:
     cfl: float = 0.25
     dt_max: float | None = None
     volume_relaxation: float = 0.0
+    dt_min: float | None = None
+    dt_fixed: float | None = None
+    max_kinetic_energy: float | None = None
     name: str = "scene"
     meta: dict = field(default_factory=dict)
 
@@ -134,6 +145,13 @@ class Scene:
         self.cfl = check_number("Scene", "cfl", self.cfl, lo=0.0, hi=1.0, lo_open=True)
         self.dt_max = check_number("Scene", "dt_max", self.dt_max, lo=0.0, lo_open=True,
                                    allow_none=True)
+        self.dt_min = check_number("Scene", "dt_min", self.dt_min, lo=0.0, lo_open=True,
+                                   allow_none=True)
+        self.dt_fixed = check_number("Scene", "dt_fixed", self.dt_fixed, lo=0.0, lo_open=True,
+                                     allow_none=True)
+        self.max_kinetic_energy = check_number("Scene", "max_kinetic_energy",
+                                               self.max_kinetic_energy, lo=0.0, lo_open=True,
+                                               allow_none=True)
         self.volume_relaxation = check_number("Scene", "volume_relaxation",
                                               self.volume_relaxation, lo=0.0, hi=1.0)
         self._check_fluids()

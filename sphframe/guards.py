@@ -1,0 +1,98 @@
+"""Run guards: checks after every step, and the error a tripped check raises."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class SimulationDiverged(RuntimeError):
+    """A run stopped by a guard. Attributes name the check, the step, the time, the worst
+    particle (storage-independent id, position, phase) and a likely cause."""
+
+    def __init__(self, check, step, t, message, particle=None, position=None, phase=None,
+                 cause="", suggestion="", history=None):
+        self.check = check
+        self.step = step
+        self.t = t
+        self.particle = particle
+        self.position = position
+        self.phase = phase
+        self.cause = cause
+        self.suggestion = suggestion
+        self.history = history
+        where = ""
+        if particle is not None:
+            pos = ", ".join(f"{c:.6g}" for c in position)
+            where = f"; worst particle {particle} at ({pos}), phase {phase}"
+        text = f"{check} at step {step}, t = {t:.6g} s: {message}{where}"
+        if cause:
+            text += f". Likely cause: {cause}"
+        if suggestion:
+            text += f". Suggestion: {suggestion}"
+        super().__init__(text)
+
+    def with_history(self, path):
+        self.history = path
+        self.args = (self.args[0] + f". The history up to the last good step is in {path}",)
+        return self
+
+
+SUGGESTIONS = {
+    "surface tension": "the capillary time-step limit dominates; reduce dx or gamma, or check "
+                       "the density ratio of the phases",
+    "viscosity": "the viscous limit dominates; a lower viscosity or coarser dx relaxes it",
+    "CFL": "velocities grew large; check forces and boundary velocities, or lower cfl",
+    "force": "accelerations grew large; check body forces and the electric field",
+    "dt_max": "the time step was forced by dt_max; lower dt_max to the physical limits",
+    "dt_fixed": "the time step was fixed by dt_fixed above the stability limits; remove "
+                "dt_fixed or lower it",
+}
+
+
+def likely_cause(dt_reason: str) -> tuple[str, str]:
+    for key, text in SUGGESTIONS.items():
+        if dt_reason.startswith(key):
+            return f"time step limited by {dt_reason}", text
+    return f"time step limited by {dt_reason}", "reduce dt_max or cfl"
+
+
+def check_state(sim) -> None:
+    """Raise :class:`SimulationDiverged` if the state after a step is not sound."""
+    st = sim.state
+    nf = st.n_fluid
+    sc = sim.scene
+    x = st.x[:nf]
+    v = st.v[:nf]
+    p = st.p[:nf]
+
+    def fail(check, message, idx=None, cause=None, suggestion=None):
+        c, s = likely_cause(st.dt_reason)
+        kw = {}
+        if idx is not None:
+            kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),
+                  "phase": sc.fluids[int(st.phase[idx])].name}
+        raise SimulationDiverged(check, st.step, st.t, message, cause=cause or c,
+                                 suggestion=suggestion or s, **kw)
+
+    bad = ~(np.isfinite(v).all(axis=1) & np.isfinite(x).all(axis=1) & np.isfinite(p))
+    if bad.any():
+        fail("non-finite values", f"{int(bad.sum())} particle(s) with NaN/inf velocity, "
+             f"position or pressure", int(np.argmax(bad)))
+    lo, hi = sc.domain.lo, sc.domain.hi
+    tol = 0.5 * st.dx
+    for k in range(2):
+        if sim.space.period[k] > 0:
+            continue
+        out = (x[:, k] < lo[k] - tol) | (x[:, k] > hi[k] + tol)
+        if out.any():
+            fail("particle left the domain", f"{int(out.sum())} particle(s) crossed a wall on the "
+                 f"{'xy'[k]}-axis", int(np.argmax(out)))
+    if st.dt < sim.dt_floor:
+        fail("time step collapsed", f"dt = {st.dt:.3e} s is below the floor {sim.dt_floor:.3e} s")
+    if sc.max_kinetic_energy is not None:
+        mass = st.rho[:nf] * st.vol[:nf]
+        ke = 0.5 * float((mass * (v * v).sum(axis=1)).sum())
+        if ke > sc.max_kinetic_energy:
+            idx = int(np.argmax((v * v).sum(axis=1)))
+            fail("kinetic energy bound", f"kinetic energy {ke:.4g} J/m exceeds the scene's "
+                 f"max_kinetic_energy {sc.max_kinetic_energy:.4g}", idx)

@@ -1,0 +1,55 @@
+"""Run guards: an unstable run stops with a diagnosis and loses nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from sphframe import Box, Fluid, Scene, Simulation
+from sphframe.cases.laplace import laplace_scene
+from sphframe.guards import SimulationDiverged
+from sphframe.plugins import Walls
+
+
+def test_time_step_far_above_the_limit_stops_with_diagnosis(tmp_path):
+    sc = laplace_scene(20)
+    sim = Simulation(sc)
+    limit = min(lim[0] for lim in sim.pm.hook.sph_dt_limit(state=sim.state) if lim)
+    sc.dt_fixed = 200 * limit
+    out = tmp_path / "unstable.nc"
+    with pytest.raises(SimulationDiverged) as e:
+        sim.run(t_end=2000 * limit * 200, output_every=5 * 200 * limit, out=out)
+    err = e.value
+    msg = str(err)
+    assert err.check in ("non-finite values", "particle left the domain", "pressure solve",
+                         "time step collapsed")
+    assert f"step {err.step}" in msg and "dt_fixed" in msg and str(out) in msg
+    if err.particle is not None:
+        assert err.phase in ("bulk", "drop") and len(err.position) == 2
+    # the file opens with xarray, holds the records before the trip plus the last good
+    # state, all finite, and says why it stopped
+    ds = xr.open_dataset(out)
+    assert ds.sizes["time"] >= 2
+    assert np.all(np.isfinite(ds.velocity.values)) and np.all(np.isfinite(ds.position.values))
+    assert float(ds.time[-1]) <= err.t
+    assert "stopped" in ds.attrs and err.check in ds.attrs["stopped"]
+    ds.close()
+    # the simulation object is left at the last good state
+    assert np.all(np.isfinite(sim.state.v))
+
+
+def test_kinetic_energy_bound_trips():
+    sc = Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1.0, mu=0.1)],
+               physics=["viscosity"], boundaries=[Walls()], max_kinetic_energy=1e-3,
+               initial_velocity=lambda x: np.column_stack([np.sin(np.pi * x[:, 1]),
+                                                           0 * x[:, 0]]))
+    with pytest.raises(SimulationDiverged, match="kinetic energy bound"):
+        Simulation(sc).run(0.05)
+
+
+def test_guard_parameters_validated():
+    for name in ("dt_min", "dt_fixed", "max_kinetic_energy"):
+        with pytest.raises(ValueError, match=name):
+            Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1.0)],
+                  boundaries=[Walls()], **{name: -1.0})
