@@ -139,9 +139,8 @@ def csr_pairs(nb):
 @pytest.fixture
 def no_gravity_scene():
     """A 10 x 10 closed box at rest with viscosity-free fluid and ``dt_max`` set."""
-    from sphframe.plugins import Walls
-
     from sphframe import Box, Fluid, Scene
+    from sphframe.plugins import Walls
 
     def make(**kw):
         args = dict(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("water", rho=1.0)],

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
-from sphframe.plugins import Gravity, Periodic, Walls
 
 from sphframe import Box, Fluid, Scene, Simulation, cases
 from sphframe.cases.poiseuille import poiseuille_series
+from sphframe.plugins import Gravity, Periodic, Walls
 
 TOLERANCES = {"couette": 0.02, "poiseuille": 0.03, "taylor-green": 0.06, "hydrostatic": 1e-6}
 DEFAULT_NX = {"couette": 20, "poiseuille": 20, "taylor-green": 30, "hydrostatic": 20}

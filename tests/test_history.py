@@ -8,11 +8,11 @@ import netCDF4
 import numpy as np
 import pytest
 import xarray as xr
-from sphframe.plugins import Gravity, Walls
 
 import sphframe
 from sphframe import Box, Circle, Fluid, HistoryError, Scene, Simulation, open_history
 from sphframe.geometry import lattice
+from sphframe.plugins import Gravity, Walls
 
 T_END = 0.05
 EVERY = 0.02            # records at 0, 0.02, 0.04 and the end 0.05

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sphframe.plugins import Walls
 
 from sphframe import Box, Circle, Fluid, Scene, Simulation, cases
 from sphframe.cases.laplace import laplace_scene, window_mean
+from sphframe.plugins import Walls
 
 
 @pytest.fixture(scope="module")

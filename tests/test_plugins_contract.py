@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pluggy
 import pytest
-from sphframe.plugins import Gravity
 
 import sphframe
 from sphframe import FieldSpec, Plugin, Simulation, hookimpl
 from sphframe.cases import get as get_case
+from sphframe.plugins import Gravity
 from sphframe.registry import known_plugins, order_plugins, unregister_plugin
 
 

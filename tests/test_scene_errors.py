@@ -6,9 +6,9 @@ import re
 
 import numpy as np
 import pytest
-from sphframe.plugins import Gravity, Periodic, Shifting, Walls
 
 from sphframe import Box, Circle, Fluid, Scene, Simulation
+from sphframe.plugins import Gravity, Periodic, Shifting, Walls
 from sphframe.registry import BUILTINS
 
 
