@@ -59,7 +59,7 @@ def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None) -> d
         ax.annotate(f"nx={d['nx']}", (d["wall_s"], max(d["rel_error"], 1e-16)),
                     textcoords="offset points", xytext=(4, 4), fontsize=8)
     ax.set_xlabel("wall time (s)")
-    ax.set_ylabel(case.metric)
+    ax.set_ylabel(f"relative error: {case.metric}")
     ax.set_title(f"{case.name}: accuracy against cost")
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
