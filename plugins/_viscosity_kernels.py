@@ -8,7 +8,12 @@ import numba as nb
 @nb.njit(parallel=True, cache=True)
 def viscous_acceleration(offsets, j, f, vol, x, v, mu, rho, tr_a, n_fluid,
                          wall_normal, wall_offset, wall_slip, d_floor, acc):
-    """``acc_i += (1/rho_i) 8/(2 + tr a_i) sum_j V_j mu_ij F_ij (v_i - v_j)``.
+    """``acc_i += (1/rho_i) (4 / tr a_i) sum_j V_j mu_ij F_ij (v_i - v_j)``.
+
+    The paper's eq. 8/9 normalise the pair sum by ``8 / (2 + tr a)``, the first-order
+    expansion about ``tr a = 2`` of ``4 / tr a``; the latter makes the operator exact for
+    ``|x|^2`` on any neighbourhood and removes the 0.5 % bias eq. 9 keeps on a lattice
+    (where ``tr a = 1.98``), which set a floor under the Poiseuille and Couette errors.
 
     ``mu_ij = 2 mu_i mu_j / (mu_i + mu_j)``. For a wall neighbour ``j`` the velocity is the
     mirror of ``v_i`` through the wall plane at ``j``'s depth:
@@ -48,6 +53,6 @@ def viscous_acceleration(offsets, j, f, vol, x, v, mu, rho, tr_a, n_fluid,
             c = vol[jj] * mij * f[k]
             sx += c * dvx
             sy += c * dvy
-        g = 8.0 / (2.0 + tr_a[i]) / rho[i]
+        g = 4.0 / tr_a[i] / rho[i]
         acc[i, 0] += g * sx
         acc[i, 1] += g * sy
