@@ -78,12 +78,15 @@ class Simulation:
     """
 
     resort_every = 20
+    #: below this many fluid particles the kernels run on one thread by default: a
+    #: parallel region costs more than it saves there, and on a busy machine each one
+    #: can wait a scheduler slice (milliseconds) for its second thread
+    parallel_threshold = 20000
 
     def __init__(self, scene, *, threads: int | None = None):
-        import numba
-
-        if threads is not None:
-            numba.set_num_threads(int(threads))
+        if threads is not None and (int(threads) != threads or threads < 1):
+            raise ValueError(f"Simulation: threads must be a whole number >= 1, got {threads!r}")
+        self._threads_requested = threads
         self.scene = scene
         self.pm = registry.build_manager(scene.plugins, core=_Core())
         hook = self.pm.hook
@@ -142,6 +145,7 @@ class Simulation:
                 hi[k] += margin
         self.space = Space(lo=lo, hi=hi, period=period)
         self.nbrs = Neighbours(self.space, h)
+        self._set_threads()
         self._sort()
         st.info["b_all"] = np.zeros((nf, 2, 2))
         st.info["b_fluid"] = np.zeros((nf, 2, 2))
@@ -176,6 +180,15 @@ class Simulation:
                 raise ValueError(f"Fluid '{f.name}': its region holds no particle at dx = "
                                  f"{self.scene.dx:g}; enlarge the region or refine dx")
         return phase
+
+    def _set_threads(self):
+        import numba
+
+        n = self._threads_requested
+        if n is None:
+            n = 1 if self.state.n_fluid < self.parallel_threshold else numba.config.NUMBA_NUM_THREADS
+        self.threads = min(int(n), numba.config.NUMBA_NUM_THREADS)
+        numba.set_num_threads(self.threads)
 
     def _check_requires(self, st):
         for p in self.scene.plugins:
@@ -430,6 +443,7 @@ class Simulation:
             out = tmp
         writer = HistoryWriter(out, self)
         self.out_path = os.fspath(out)
+        self._set_threads()
         bar = _Progress(t_end, progress)
         try:
             t0 = time.perf_counter()
