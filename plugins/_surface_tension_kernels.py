@@ -136,3 +136,57 @@ def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
         s = gamma * kappa[i] / rho_ref[i]
         acc[i, 0] += s * grad[i, 0]
         acc[i, 1] += s * grad[i, 1]
+
+
+@nb.njit(cache=True, inline="always")
+def _pair_kappa(ki, kj):
+    if ki == 0.0:
+        return kj
+    if kj == 0.0:
+        return ki
+    return 0.5 * (ki + kj)
+
+
+@nb.njit(parallel=True, cache=True)
+def csf_pair_source(offsets, j, f, vol, cpair, kappa, col, gamma, n_fluid, out):
+    """``out_i += 2 sum_j V_j F_ij c_ij gamma kappa_ij (C_i - C_j)`` over fluid pairs: the
+    pressure equation's own Laplacian applied to the capillary pressure ``gamma kappa C``."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        s = 0.0
+        ci = col[i]
+        ki = kappa[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                continue
+            d = ci - col[jj]
+            if d == 0.0:
+                continue
+            s += 2.0 * vol[jj] * f[k] * cpair[k] * gamma * _pair_kappa(ki, kappa[jj]) * d
+        out[i] += s
+
+
+@nb.njit(parallel=True, cache=True)
+def csf_pair_acceleration(offsets, j, rx, ry, f, vol, cpair, kappa, col, gamma, binv,
+                          n_fluid, out):
+    """``out_i += B_i sum_j V_j gamma kappa_ij (C_j - C_i) c_ij F_ij r_ij``: the capillary
+    acceleration with the pressure-gradient operator of the projection."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        gx = 0.0
+        gy = 0.0
+        ci = col[i]
+        ki = kappa[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                continue
+            d = col[jj] - ci
+            if d == 0.0:
+                continue
+            c = vol[jj] * gamma * _pair_kappa(ki, kappa[jj]) * d * f[k] * cpair[k]
+            gx += c * rx[k]
+            gy += c * ry[k]
+        out[i, 0] += binv[i, 0, 0] * gx + binv[i, 0, 1] * gy
+        out[i, 1] += binv[i, 1, 0] * gx + binv[i, 1, 1] * gy

@@ -13,10 +13,22 @@ a uniform neighbourhood has a gradient at round-off. 0.05/h keeps the inner part
 band, where ``n`` is well defined, and drops its fringes, where a few stray neighbours
 would set the direction (the spurious-current source the paper names in section 5.1).
 
-With ``density_weighted=True`` (default) the force is divided by the mean of the two
-densities, not by the particle's own (Brackbill's density scaling): at density ratio
-1000 the light phase is not flung by the full capillary force. For equal densities the
-two are identical.
+With ``balanced=True`` (default) the force enters the projection in the pressure's own
+discrete form (hook ``sph_balanced_forces``, at the intermediate positions ``x*``): the
+pressure equation gets the source ``2 sum_j V_j F_ij c_ij gamma kappa_ij (C_i - C_j)`` and
+the corrector the acceleration ``B_i sum_j V_j gamma kappa_ij (C_j - C_i) c_ij F_ij r_ij``,
+with the projection's per-pair ``c_ij = 1/rho_ij`` and ``kappa_ij`` the mean curvature of
+the pair (of the one that has one). For a uniform curvature ``p = gamma kappa C`` then
+cancels it exactly, whatever the density ratio and wherever the pair densities put the
+interface: the force density is ``gamma kappa grad C`` and the jump ``gamma kappa``. (Added
+in ``sph_forces`` as ``gamma kappa grad C / rho``, it is balanced only up to the mismatch
+between the divergence of the source and the pressure gradient, which at a density ratio
+puts a spurious pressure dip on the heavy side of the interface.)
+
+``balanced=False`` adds the force in ``sph_forces``. Then with ``density_weighted=True``
+the force is divided by the mean of the two densities, not by the particle's own
+(Brackbill's density scaling): at density ratio 1000 the light phase is not flung by the
+full capillary force. For equal densities the two are identical.
 
 Time-step limit: ``0.25 sqrt(rho_min h^3 / (2 pi gamma))``.
 """
@@ -35,6 +47,8 @@ from sphframe.state import FieldSpec
 from ._surface_tension_kernels import (
     colour_gradient_normals,
     csf_acceleration,
+    csf_pair_acceleration,
+    csf_pair_source,
     curvature,
     smooth_curvature,
     smoothed_colour,
@@ -47,15 +61,18 @@ class SurfaceTension(Plugin):
     name = "surface_tension"
     provides = ("colour", "colour_gradient", "normal", "curvature")
 
-    def __init__(self, gamma=0.0728, normal_threshold=0.05, density_weighted=True):
+    def __init__(self, gamma=0.0728, normal_threshold=0.05, density_weighted=True,
+                 balanced=True):
         self.gamma = check_number("surface_tension", "gamma", gamma, lo=0.0)
         self.normal_threshold = check_number("surface_tension", "normal_threshold",
                                              normal_threshold, lo=0.0, hi=1.0, lo_open=True)
         self.density_weighted = bool(density_weighted)
+        self.balanced = bool(balanced)
 
     def params(self):
         return {"gamma": self.gamma, "units": "N m-1", "normal_threshold_times_h":
-                self.normal_threshold, "density_weighted": self.density_weighted}
+                self.normal_threshold, "density_weighted": self.density_weighted,
+                "balanced": self.balanced}
 
     @hookimpl
     def sph_validate(self, scene):
@@ -80,6 +97,7 @@ class SurfaceTension(Plugin):
         nf = state.n_fluid
         dispersed = np.array([f.region is not None for f in scene.fluids])
         self._c = np.zeros(state.n)
+        self._col_star = np.zeros(state.n)
         self._dispersed = dispersed
         self._valid = np.zeros(nf, dtype=np.int64)
         self._kraw = np.zeros(nf)
@@ -112,6 +130,8 @@ class SurfaceTension(Plugin):
 
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
+        if self.balanced:
+            return
         nf = state.n_fluid
         if self.density_weighted:
             self._rho_ref[:] = self._rho_mean
@@ -119,6 +139,22 @@ class SurfaceTension(Plugin):
             self._rho_ref[:] = state.rho[:nf]
         csf_acceleration(self.gamma, state["curvature"], state["colour_gradient"],
                          self._rho_ref, nf, acc)
+
+    @hookimpl
+    def sph_balanced_forces(self, state, nbrs, pair_coef, source, acc):
+        if not self.balanced or self.gamma == 0.0:
+            return
+        from sphframe.kernel import w0
+
+        nf = state.n_fluid
+        # colour at x* (the phases travel with the particles); curvature from x^n
+        col = self._col_star
+        smoothed_colour(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
+        kap = state["curvature"]
+        csf_pair_source(nbrs.offsets, nbrs.j, nbrs.f, state.vol, pair_coef, kap, col,
+                        self.gamma, nf, source)
+        csf_pair_acceleration(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
+                              pair_coef, kap, col, self.gamma, state.info["b_fluid"], nf, acc)
 
     @hookimpl
     def sph_dt_limit(self):

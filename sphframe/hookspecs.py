@@ -75,6 +75,21 @@ def sph_displacement(state, nbrs, dt, dr):
 
 
 @hookspec
+def sph_balanced_forces(state, nbrs, pair_coef, source, acc):
+    """Add a force that the pressure must balance exactly, in the projection's own
+    discrete form, at the intermediate positions ``x*`` (``nbrs`` is their neighbour list).
+
+    For a force density ``grad Psi`` (e.g. capillary pressure ``gamma kappa C``), add the
+    pressure equation's Laplacian of ``Psi``, ``2 sum_j V_j F_ij c_ij (Psi_i - Psi_j)``,
+    into ``source`` (s-2, fluid particles) and the pressure-gradient form
+    ``B_i sum_j V_j (Psi_j - Psi_i) c_ij F_ij r_ij`` into ``acc`` (m s-2), with ``c_ij`` the
+    per-pair ``1/rho_ij`` of ``pair_coef``. Then ``p = Psi`` cancels the force to round-off
+    whatever the densities, where a force added in ``sph_forces`` is balanced only up to
+    the mismatch of the divergence and gradient operators. Do not add the same force in
+    ``sph_forces`` too."""
+
+
+@hookspec
 def sph_after_step(state, nbrs):
     """Called after positions and velocities are updated (e.g. boundary bookkeeping)."""
 

@@ -6,9 +6,22 @@ One step, all at the positions ``x^n`` (one neighbour search per step):
 2. plugins' auxiliary fields, then forces into ``acc`` (accelerations);
 3. ``dt`` from CFL and the plugins' limits; predictor ``v* = v^n + dt acc`` (eq. 19);
 4. pressure Poisson equation ``div(grad p / rho) = div v* / dt`` (eq. 21), symmetric
-   M-matrix, AMG-preconditioned CG, warm-started;
-5. corrector ``v^{n+1} = v* - dt grad p / rho`` (eq. 22);
-6. ``x^{n+1} = x^n + dt (v^n + v^{n+1})/2 + dr`` with shifting ``dr`` (eq. 18, 23).
+   M-matrix, AMG-preconditioned CG, warm-started; forces given in the projection's own
+   discrete form (``sph_balanced_forces``: surface tension) add their source here;
+5. corrector ``v^{n+1} = v* - dt grad p / rho`` (eq. 22) plus the balanced forces;
+6. ``x^{n+1} = x^n + dt (v^n + v^{n+1})/2 + dr + dr_vol`` with shifting ``dr`` (eq. 18,
+   23) and, with ``Scene.volume_relaxation``, a displacement ``dr_vol`` that relaxes the
+   number density back to the lattice value.
+
+Volume relaxation is a position correction solved with the pressure equation's matrix
+(``L phi = beta (psi0 - psi) / psi``, ``dr_vol = -grad phi / rho``): it moves particles
+by the fraction ``beta`` of their volume error per step and leaves pressure and velocity
+alone. As a source ``beta (psi0 - psi) / (psi dt^2)`` of the pressure equation it would
+add a pressure ``~ rho beta dx^2 (psi0 - psi) / (psi dt^2)`` and a velocity
+``~ beta dx / dt``; at a density ratio the light phase's capillary and viscous limits
+shrink ``dt`` 6-600 fold and that pressure, which scales with the heavy density, grows
+with ``1/dt^2`` (Laplace drop, density ratio 10, nx = 40: the pressure scatter on the
+heavy side of the interface is 0.11 Pa with it, 0.04 Pa without, as for equal densities).
 
 The paper advances ``psi`` with eq. 20; here it is recomputed from positions each step,
 which is the same quantity without accumulated drift.
@@ -35,10 +48,11 @@ from .poisson import (
     SolveFailed,
     assemble,
     flux_divergence,
+    interface_distance,
     interface_inverse_density,
     pressure_acceleration,
 )
-from .state import CORE_FIELDS, ParticleState
+from .state import CORE_FIELDS, VOLUME_POTENTIAL, ParticleState
 from .timestep import choose_dt
 
 log = logging.getLogger("sphframe")
@@ -102,6 +116,8 @@ class Simulation:
         st = ParticleState(n_fluid=xf.shape[0], n_boundary=xb.shape[0], dx=dx, h=h)
         for spec in CORE_FIELDS:
             st.allocate(spec)
+        if scene.volume_relaxation > 0.0:
+            st.allocate(VOLUME_POTENTIAL)
         for specs in hook.sph_declare_fields(scene=scene):
             for spec in specs or ():
                 st.allocate(spec)
@@ -157,6 +173,11 @@ class Simulation:
         self._div = np.zeros(nf)
         self._ap = np.zeros((nf, 2))
         self.ppe = AMGSolver("pressure", rtol=scene.meta.get("ppe_rtol", 1e-8))
+        self.volume_solver = AMGSolver("volume relaxation",
+                                       rtol=scene.meta.get("volume_rtol", 1e-6))
+        self._acc_bal = np.zeros((nf, 2))
+        self._dr_vol = np.zeros((nf, 2))
+        self._dist = np.full(nf, np.inf)
         self.timers = {"neighbours": 0.0, "geometry": 0.0, "auxiliary": 0.0, "forces": 0.0,
                        "ppe_assemble": 0.0, "ppe_solve": 0.0, "update": 0.0, "output": 0.0}
         hook.sph_configure(scene=scene, state=st)
@@ -186,7 +207,9 @@ class Simulation:
 
         n = self._threads_requested
         if n is None:
-            n = 1 if self.state.n_fluid < self.parallel_threshold else numba.config.NUMBA_NUM_THREADS
+            n = numba.config.NUMBA_NUM_THREADS
+            if self.state.n_fluid < self.parallel_threshold:
+                n = 1
         self.threads = min(int(n), numba.config.NUMBA_NUM_THREADS)
         numba.set_num_threads(self.threads)
 
@@ -338,22 +361,26 @@ class Simulation:
         inv_rho = self._inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
         src = self._div / dt
-        if self._beta > 0.0:
-            # density invariance: relax the number density back to the lattice value, a
-            # fraction beta per natural step (a step shortened to hit an output time
-            # relaxes proportionally less)
-            psi = self._psi
-            src += self._beta * (self._psi0 - psi) / (psi * dt * dt_natural)
+        abal = self._acc_bal
+        abal[:] = 0.0
+        hook.sph_balanced_forces(state=st, nbrs=nb, pair_coef=inv_rho, source=src, acc=abal)
         rhs = -st.vol[:nf] * src
         t3 = time.perf_counter()
         p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
         st.p[:nf] = p - self._gauge(p)
+        drv = None
+        if self._beta > 0.0:
+            # density invariance, a fraction beta per natural step (a step shortened to
+            # hit an output time relaxes proportionally less)
+            drv = self._volume_displacement(nb, a, inv_rho, self._beta * dt / dt_natural)
         t4 = time.perf_counter()
         pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_rho, st.p,
                               st.info["b_fluid"], nf, self._ap)
-        v[:nf] += dt * self._ap
+        v[:nf] += dt * (self._ap + abal)
         # final positions (eq. 23)
         st.x[:nf] = self._xold + 0.5 * dt * (self._vold + v[:nf]) + dr
+        if drv is not None:
+            st.x[:nf] += drv
         self.space.wrap(st.x[:nf])
         st.t += dt
         st.step += 1
@@ -373,8 +400,33 @@ class Simulation:
         out = self._pair_buf[: nb.n_pairs]
         if self._multi_density:
             shepard_fluid(nb.offsets, nb.j, nb.w, self._w0, st.rho, st.n_fluid, self._rho_s)
-        interface_inverse_density(nb.offsets, nb.j, st.rho, self._rho_s, st.n_fluid, out)
+            interface_distance(nb.offsets, nb.j, nb.rx, nb.ry, st.rho, st.n_fluid,
+                               1.5 * st.dx, self._dist)
+        interface_inverse_density(nb.offsets, nb.j, st.rho, self._rho_s, self._dist,
+                                  st.n_fluid, out)
         return out
+
+    def _volume_displacement(self, nb, a, inv_rho, beta):
+        """Displacement relaxing the number density by ``beta`` of its error (at ``x*``).
+
+        Solves ``L phi = beta (psi0 - psi) / psi`` with the pressure matrix ``a`` (and its
+        AMG hierarchy) and returns ``-grad phi / rho`` in the projection's gradient form:
+        the displacement a pressure ``phi / dt^2`` would cause, without the pressure and
+        without the velocity.
+        """
+        st = self.state
+        nf = st.n_fluid
+        psi = self._psi
+        src = beta * (self._psi0 - psi) / psi
+        vs = self.volume_solver
+        vs.ml, vs.m = self.ppe.ml, self.ppe.m      # same matrix: share the hierarchy
+        vs.base_iters = None
+        phi = st["volume_potential"]
+        sol = vs.solve(a, -st.vol[:nf] * src, x0=phi[:nf] - phi[0], pin=0)
+        phi[:nf] = sol
+        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_rho, phi,
+                              st.info["b_fluid"], nf, self._dr_vol)
+        return self._dr_vol
 
     def _gauge(self, p):
         st = self.state

@@ -36,16 +36,84 @@ def _row_counts(offsets, j, n_fluid, counts):
 
 
 @nb.njit(parallel=True, cache=True)
-def interface_inverse_density(offsets, j, rho, rho_s, n_fluid, out):
+def interface_distance(offsets, j, rx, ry, rho, n_fluid, r_close, dist):
+    """Distance from each fluid particle near a density interface to the interface
+    (``inf`` for particles with no neighbour of another density).
+
+    Interface points are the midpoints of close pairs (``|r_ij| < r_close``) of fluid
+    particles of different density, gathered over the particle's own pairs and its fluid
+    neighbours' pairs; the distance is to the nearest one. Every particle gets its own
+    distance to one common set of points, so the fractions that
+    :func:`interface_inverse_density` derives from it are consistent between pairs. On a
+    lattice cut by a plane between two rows every such midpoint lies on the plane and
+    the distance is exact; on a curved interface the points are about ``dx / 2`` apart
+    along it and the distance is off by at most about ``dx / 16``.
+    """
+    n = offsets.shape[0] - 1
+    rc2 = r_close * r_close
+    # 1: owns a close pair across the interface; 2: another density within the support
+    mark = np.zeros(n, dtype=np.int8)
+    for i in nb.prange(n):
+        ri = rho[i]
+        m = 0
+        for k in range(offsets[i], offsets[i + 1]):
+            ll = j[k]
+            if ll >= n_fluid or rho[ll] == ri:
+                continue
+            m = 2
+            if rx[k] * rx[k] + ry[k] * ry[k] < rc2:
+                m = 1
+                break
+        mark[i] = m
+    for i in nb.prange(n):
+        best = np.inf
+        if mark[i] == 0:
+            dist[i] = best
+            continue
+        ri = rho[i]
+        if mark[i] == 1:
+            # own close pairs: x_i - midpoint = r_il / 2
+            for k in range(offsets[i], offsets[i + 1]):
+                ll = j[k]
+                if ll >= n_fluid or rho[ll] == ri:
+                    continue
+                d2 = rx[k] * rx[k] + ry[k] * ry[k]
+                if d2 < rc2:
+                    best = min(best, 0.25 * d2)
+        # neighbours' close pairs: x_i - midpoint = r_ik + r_kl / 2
+        for k in range(offsets[i], offsets[i + 1]):
+            kk = j[k]
+            if kk >= n_fluid or mark[kk] != 1:
+                continue
+            rk = rho[kk]
+            for q in range(offsets[kk], offsets[kk + 1]):
+                ll = j[q]
+                if ll >= n_fluid or rho[ll] == rk:
+                    continue
+                d2 = rx[q] * rx[q] + ry[q] * ry[q]
+                if d2 >= rc2:
+                    continue
+                ex = rx[k] + 0.5 * rx[q]
+                ey = ry[k] + 0.5 * ry[q]
+                best = min(best, ex * ex + ey * ey)
+        dist[i] = np.sqrt(best)
+
+
+@nb.njit(parallel=True, cache=True)
+def interface_inverse_density(offsets, j, rho, rho_s, dist, n_fluid, out):
     """Per-pair ``1/rho_ij`` for fluid pairs, with ``rho_ij`` the density averaged along the
     segment ``i -> j``.
 
     For a pair of one density this is ``1/rho``. Across a density interface the interface
-    is placed on the segment where the smoothed density ``rho_s`` crosses the mean of the
-    two densities (fraction ``s`` from ``i``), and ``rho_ij = s rho_i + (1 - s) rho_j``:
-    the exact path average for a planar interface, so a pressure whose slope jumps with
-    the density (fluids at rest under gravity) is in discrete balance. It is symmetric
-    (``s_ji = 1 - s_ij``). Boundary pairs get ``1/rho_i``.
+    sits at the fraction ``s = d_i / (d_i + d_j)`` of the segment from ``i``, with ``d`` the
+    particles' distances to the interface (:func:`interface_distance`), and
+    ``rho_ij = s rho_i + (1 - s) rho_j``: the exact path average for a planar interface.
+    Because every pair takes its fraction from the same interface, the pair differences
+    of a pressure whose slope jumps with the density (fluids at rest under gravity) are
+    those of one pressure field, which is then an exact discrete solution. It is symmetric
+    (``s_ji = 1 - s_ij``). Where a distance is missing (``inf``) the interface is placed
+    where the smoothed density ``rho_s`` crosses the mean of the two densities. Boundary
+    pairs get ``1/rho_i``.
     """
     n = offsets.shape[0] - 1
     for i in nb.prange(n):
@@ -59,11 +127,15 @@ def interface_inverse_density(offsets, j, rho, rho_s, n_fluid, out):
             if rj == ri:
                 out[k] = 1.0 / ri
                 continue
-            d = rho_s[jj] - rho_s[i]
             sfrac = 0.5
-            if d != 0.0:
-                sfrac = (0.5 * (ri + rj) - rho_s[i]) / d
-                sfrac = min(max(sfrac, 0.0), 1.0)
+            dsum = dist[i] + dist[jj]
+            if np.isfinite(dsum) and dsum > 0.0:
+                sfrac = dist[i] / dsum
+            else:
+                d = rho_s[jj] - rho_s[i]
+                if d != 0.0:
+                    sfrac = (0.5 * (ri + rj) - rho_s[i]) / d
+                    sfrac = min(max(sfrac, 0.0), 1.0)
             out[k] = 1.0 / (sfrac * ri + (1.0 - sfrac) * rj)
 
 

@@ -30,6 +30,10 @@ class FieldSpec:
     owner: str = ""
 
 
+VOLUME_POTENTIAL = FieldSpec("volume_potential", (), units="kg m-1",
+                             long_name="potential of the volume-relaxation displacement",
+                             owner="core")
+
 CORE_FIELDS = (
     FieldSpec("x", (2,), units="m", long_name="particle position", saved=True, owner="core"),
     FieldSpec("v", (2,), units="m s-1", long_name="particle velocity", saved=True, owner="core"),

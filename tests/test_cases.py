@@ -159,12 +159,6 @@ def test_hydrostatic_in_every_direction(g, side):
     assert np.abs(ds.velocity.values).max() < 1e-6 * np.sqrt(9.81)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG/LIMITATION: a stably stratified two-fluid box at rest (rho 1000 below 500) does "
-    "not stay at rest: the first light row above the interface accelerates upward "
-    "(|v| = 0.042 m/s after 0.1 s, growing to 0.23 m/s at 1 s), although equal densities "
-    "stay at round-off. Pair-averaged 2/(rho_i+rho_j) weights in the PPE and the pressure "
-    "gradient do not reproduce a pressure whose slope jumps at the interface"))
 def test_two_layer_hydrostatic_stays_at_rest():
     sc = Scene(domain=Box(1.0, 1.0), dx=0.05,
                fluids=[Fluid("light", rho=500.0, mu=1.0),
@@ -173,4 +167,6 @@ def test_two_layer_hydrostatic_stays_at_rest():
                pressure_reference="top", shifting=False)
     ds = Simulation(sc).run(0.1)
     vmax = float(np.abs(ds.velocity.values).max())
-    assert vmax < 1e-3 * np.sqrt(9.81), f"spurious velocity {vmax:.3g} m/s"
+    # the pair densities share one interface (sphframe.poisson.interface_distance), so
+    # the hydrostatic pressure with its slope change is an exact discrete solution
+    assert vmax < 1e-6 * np.sqrt(9.81), f"spurious velocity {vmax:.3g} m/s"
