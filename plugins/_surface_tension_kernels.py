@@ -8,21 +8,6 @@ import numba as nb
 
 
 @nb.njit(parallel=True, cache=True)
-def smoothed_colour(offsets, j, w, w0, c, n_fluid, out):
-    """Eq. 13 over fluid neighbours: ``C_i = sum_j W_ij c_j / sum_j W_ij``."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        num = w0 * c[i]
-        den = w0
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj < n_fluid:
-                num += w[k] * c[jj]
-                den += w[k]
-        out[i] = num / den
-
-
-@nb.njit(parallel=True, cache=True)
 def colour_gradient_normals(offsets, j, rx, ry, f, vol, binv_fluid, col, n_fluid, eps,
                             grad, normal, valid):
     """Corrected gradient of ``C`` (fluid neighbours) and unit normals where

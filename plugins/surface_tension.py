@@ -40,6 +40,7 @@ import math
 import numpy as np
 
 from sphframe.hookspecs import hookimpl
+from sphframe.operators import shepard_fluid
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number
 from sphframe.state import FieldSpec
@@ -51,7 +52,6 @@ from ._surface_tension_kernels import (
     csf_pair_source,
     curvature,
     smooth_curvature,
-    smoothed_colour,
 )
 
 
@@ -115,7 +115,7 @@ class SurfaceTension(Plugin):
         ph = state.phase[:nf]
         self._c[:nf] = self._dispersed[ph]
         col = state["colour"]
-        smoothed_colour(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
+        shepard_fluid(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
         if self._valid.shape[0] != nf:
             self._valid = np.zeros(nf, dtype=np.int64)
             self._kraw = np.zeros(nf)
@@ -149,7 +149,7 @@ class SurfaceTension(Plugin):
         nf = state.n_fluid
         # colour at x* (the phases travel with the particles); curvature from x^n
         col = self._col_star
-        smoothed_colour(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
+        shepard_fluid(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), self._c, nf, col)
         kap = state["curvature"]
         csf_pair_source(nbrs.offsets, nbrs.j, nbrs.f, state.vol, pair_coef, kap, col,
                         self.gamma, nf, source)
