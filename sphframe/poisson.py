@@ -282,8 +282,9 @@ class AMGSolver:
     """CG preconditioned by classical (Ruge-Stuben) AMG, warm-started.
 
     The AMG hierarchy is reused across steps while the particle order is unchanged; it is
-    rebuilt when the iteration count exceeds ``rebuild_factor`` times the count right after
-    the last rebuild, or after ``invalidate()`` (called when particles are re-sorted).
+    rebuilt when the iteration count exceeds both ``rebuild_factor`` times and 6 more than
+    the count right after the last rebuild (warm-started counts wobble by a few), or after
+    ``invalidate()`` (called when particles are re-sorted).
     For a pure-Neumann problem pass ``pin`` (the row pinned by :func:`assemble`): the
     right-hand side is projected onto the range of the singular operator (zero sum) and
     its pinned entry zeroed; the constant is left to the caller's gauge.
@@ -326,7 +327,8 @@ class AMGSolver:
             x, it, res = self._cg(a, b, x0)
             if self.base_iters is None:
                 self.base_iters = max(it, 4)
-            elif it > self.rebuild_factor * self.base_iters or res > self.rtol:
+            elif (it > self.rebuild_factor * self.base_iters and it > self.base_iters + 6) \
+                    or res > self.rtol:
                 self._setup(a)
                 x, it2, res = self._cg(a, b, x)
                 it += it2
