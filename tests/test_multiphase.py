@@ -111,3 +111,20 @@ def test_curvature_of_a_circle():
     assert (k * g).sum() / g.sum() * r == pytest.approx(1.0, abs=0.03)
     # the force band integrates to the whole jump: sum V |grad C| / (2 pi r) ~ 1
     assert g[k != 0].sum() / (2 * np.pi * r) == pytest.approx(1.0, abs=0.03)
+
+
+def test_laplace_density_ratio_10_holds_the_jump():
+    # a drop ten times lighter than the bulk: the balanced-force CSF and the pair-path
+    # densities keep the jump (measured 1.013 Pa at nx = 40) and the heavy-phase pressure
+    # clean; before them it read 0.966 -> 1.3 with a ring scatter of 2 Pa
+    case = cases.get("laplace")
+    sim, ds, _ = case.run(40, rho_ratio=10.0)
+    dp, drift = window_mean(ds, "pressure_jump")
+    assert dp == pytest.approx(1.0, abs=0.03)
+    assert drift < 2e-3
+    x = ds.position.values[-1]
+    p = ds.pressure.values[-1]
+    rr = np.hypot(x[:, 0] - 0.02, x[:, 1] - 0.02) / 0.01
+    ring = (rr > 1.1) & (rr < 1.2)
+    assert p[ring].std() < 0.1
+    assert np.all(np.isfinite(ds.velocity.values))
