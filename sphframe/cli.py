@@ -41,10 +41,12 @@ def cmd_list(args):
 
 def cmd_run(args):
     c = _case(args.case)
-    out = args.out or f"{args.case}-nx{args.nx or c.default_nx}.nc"
-    sim, ds, wall = c.run(args.nx, t_end=args.t_end, out=out,
+    params = _params(args.param)
+    nx = c.nx_for_dx(args.dx, **params) if args.dx is not None else args.nx
+    out = args.out or f"{args.case}-nx{nx or c.default_nx}.nc"
+    sim, ds, wall = c.run(nx, t_end=args.t_end, out=out,
                           progress=False if args.quiet else None, threads=args.threads,
-                          **_params(args.param))
+                          **params)
     st = sim.state
     print(f"{args.case}: {st.n_fluid} particles, {st.step} steps to t = {st.t:.6g} s in "
           f"{wall:.2f} s ({st.step * st.n_fluid / max(wall, 1e-9):.3g} particle-steps/s); "
@@ -55,6 +57,8 @@ def cmd_run(args):
 def cmd_validate(args):
     c = _case(args.case)
     nxs = args.nx or [c.default_nx]
+    if args.dx is not None:
+        nxs = [c.nx_for_dx(d, **_params(args.param)) for d in args.dx]
     ok = True
     for nx in nxs:
         r = c.validate(nx, progress=False, threads=args.threads, **_params(args.param))
@@ -92,7 +96,9 @@ def build_parser():
 
     s = sub.add_parser("run", help="run a case and write its history (netCDF)")
     common(s)
-    s.add_argument("--nx", type=int, default=None, help="resolution (particles across)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--nx", type=int, default=None, help="resolution (particles across)")
+    g.add_argument("--dx", type=float, default=None, help="particle spacing (m)")
     s.add_argument("--t-end", type=float, default=None, help="end time (s)")
     s.add_argument("--out", default=None, help="history file (default CASE-nxN.nc)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -100,7 +106,9 @@ def build_parser():
 
     s = sub.add_parser("validate", help="run a case and print its error as JSON lines")
     common(s)
-    s.add_argument("--nx", type=int, nargs="+", default=None, help="resolution(s)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--nx", type=int, nargs="+", default=None, help="resolution(s)")
+    g.add_argument("--dx", type=float, nargs="+", default=None, help="particle spacing(s) (m)")
     s.add_argument("--json", action="store_true", help="JSON lines (the only format)")
     s.set_defaults(func=cmd_validate)
 

@@ -74,6 +74,18 @@ class Case:
             raise ValueError(f"case {self.name}: nx must be a whole number, got {nx!r}")
         return int(v)
 
+    def nx_for_dx(self, dx, **params) -> int:
+        """The resolution ``nx`` whose particle spacing is ``dx`` (m) for these parameters."""
+        dx = check_number(f"case {self.name}", "dx", dx, lo=0.0, lo_open=True)
+        ref = self.scene(self.default_nx, **params)
+        length = ref.dx * self.default_nx
+        nx = int(round(length / dx))
+        if abs(nx * dx - length) > 1e-6 * length:
+            raise ValueError(f"case {self.name}: dx = {dx:g} does not divide the reference "
+                             f"length {length:g} m; nearest dx = {length / max(nx, 1):g} "
+                             f"(nx = {max(nx, 1)})")
+        return self.check_nx(nx)
+
     def scene(self, nx: int, **params):  # pragma: no cover - abstract
         raise NotImplementedError
 

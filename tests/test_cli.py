@@ -1,0 +1,54 @@
+"""The command line: list, validate (JSON lines), run (history), bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import sphframe
+from sphframe.cli import main
+
+
+def test_list_names_every_case(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("couette", "poiseuille", "taylor-green", "hydrostatic", "laplace",
+                 "laplace-sweep", "square-drop"):
+        assert name in out
+
+
+def test_validate_prints_passing_json_line(capsys):
+    assert main(["validate", "hydrostatic", "--nx", "16", "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    keys = {"case", "nx", "n_particles", "n_steps", "wall_s", "metric", "value", "reference",
+            "rel_error", "passed"}
+    assert keys <= set(line)
+    assert line["case"] == "hydrostatic" and line["nx"] == 16 and line["passed"] is True
+    assert line["n_particles"] == 256
+
+
+def test_validate_by_dx_matches_nx(capsys):
+    assert main(["validate", "hydrostatic", "--dx", "0.0625"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["nx"] == 16
+
+
+def test_run_writes_history(tmp_path, capsys):
+    out = tmp_path / "c.nc"
+    assert main(["run", "couette", "--nx", "16", "--t-end", "0.02", "--out", str(out),
+                 "--quiet"]) == 0
+    ds = sphframe.open_history(out)
+    assert float(ds.time[-1]) == pytest.approx(0.02)
+    ds.close()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["validate", "nope"], "unknown case 'nope'"),
+    (["validate", "couette", "--nx", "4"], "nx = 4 is out of range"),
+    (["validate", "couette", "--dx", "0.3"], "does not divide"),
+    (["run", "couette", "--param", "oops"], "NAME=VALUE"),
+])
+def test_bad_input_is_a_clear_error(argv, needle, capsys):
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
