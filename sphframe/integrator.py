@@ -467,12 +467,60 @@ class Simulation:
 
     _t_stop = None
 
+    def restart(self, path) -> Simulation:
+        """Continue from the last record of the history file ``path``.
+
+        The simulation must have been built from the same scene (same particles and
+        phases). Positions, velocities, pressure and every saved field are taken from the
+        last record, with its time and step; a following ``run(..., out=path)`` appends to
+        the same file.
+        """
+        from .history import HistoryError, open_history
+
+        ds = open_history(path)
+        try:
+            st = self.state
+            nf = st.n_fluid
+            if ds.sizes.get("particle") != nf or ds.sizes.get("time", 0) < 1:
+                raise HistoryError(f"{path!r} holds {ds.sizes.get('particle')} particles and "
+                                   f"{ds.sizes.get('time', 0)} records; this scene has {nf} "
+                                   f"particles: restart needs the scene that wrote it")
+            if not np.array_equal(ds["phase"].values, st.fluid_by_id("phase")):
+                raise HistoryError(f"{path!r}: the particles' phases differ from this scene's")
+            from .history import RENAME
+
+            last = {name: ds[RENAME.get(name, name)].isel(time=-1).values
+                    for name in self.saved_fields() if RENAME.get(name, name) in ds}
+            t, step = float(ds["time"].values[-1]), int(ds["step"].values[-1])
+            dt = float(ds["dt"].values[-1])
+        except (KeyError, ValueError, IndexError) as exc:
+            raise HistoryError(f"{path!r} cannot restart this scene: {exc}") from exc
+        finally:
+            ds.close()
+        for name, values in last.items():
+            if not np.all(np.isfinite(values)):
+                raise HistoryError(f"{path!r}: the last record's {name} is not finite")
+            st.arrays[name][:nf] = values          # stored in particle-id order
+        st.ids[:] = np.arange(nf)
+        st.t, st.step, st.dt = t, step, dt
+        self._sort()
+        self.ppe.invalidate()
+        self._fresh = False
+        self._geometry()
+        self._fresh = True
+        self.pm.hook.sph_auxiliary(state=st, nbrs=self.nbrs)
+        self._resumed_from = os.path.abspath(os.fspath(path))
+        return self
+
+    _resumed_from = None
+
     def run(self, t_end: float, output_every: float | None = None, out=None,
             progress: bool | None = None, max_steps: int | None = None):
         """Advance to ``t_end`` (s), recording every ``output_every`` (s) and at the end.
 
         Writes the history to ``out`` (netCDF) as the run goes when given, and returns it
-        as an :class:`xarray.Dataset` (in memory).
+        as an :class:`xarray.Dataset` (in memory). After :meth:`restart` from a file, the
+        same ``out`` is appended to.
         """
         from .history import HistoryWriter, open_history
 
@@ -493,13 +541,17 @@ class Simulation:
             fd, tmp = tempfile.mkstemp(suffix=".nc", prefix="sphframe-")
             os.close(fd)
             out = tmp
-        writer = HistoryWriter(out, self)
+        append = (self._resumed_from is not None
+                  and os.path.abspath(os.fspath(out)) == self._resumed_from)
+        writer = HistoryWriter(out, self, mode="a" if append else "w")
         self.out_path = os.fspath(out)
         self._set_threads()
         bar = _Progress(t_end, progress)
         try:
             t0 = time.perf_counter()
-            writer.write(self.diagnostics())
+            if not append:
+                writer.write(self.diagnostics())
+            self._resumed_from = None
             self.timers["output"] += time.perf_counter() - t0
             n_out = 1
             steps = 0
