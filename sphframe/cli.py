@@ -79,6 +79,23 @@ def cmd_accuracy(args):
     return 0
 
 
+def cmd_plot(args):
+    from .plotting import plot_history
+
+    files = plot_history(args.history, times=args.time, field=args.field, out=args.out,
+                         fmt=args.format, streamlines=args.streamlines, arrows=args.arrows)
+    print("wrote " + ", ".join(files))
+    return 0
+
+
+def cmd_export(args):
+    from .export import write_xdmf
+
+    path = write_xdmf(args.history, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="sphframe", description=__doc__)
     p.add_argument("--version", action="version", version=f"sphframe {__version__}")
@@ -117,6 +134,21 @@ def build_parser():
     s.add_argument("--nx", type=int, nargs="+", default=None, help="resolutions")
     s.add_argument("--out", default=None, help="output prefix (CSV, netCDF, PNG)")
     s.set_defaults(func=cmd_accuracy)
+    s = sub.add_parser("plot", help="figures from a history file")
+    s.add_argument("history", help="netCDF history written by sphframe")
+    s.add_argument("--time", type=float, nargs="+", default=None, help="snapshot times (s)")
+    s.add_argument("--field", default=None, help="colour particles by this field")
+    s.add_argument("--streamlines", action="store_true", help="velocity streamlines")
+    s.add_argument("--arrows", default=None, help="draw arrows of this vector field")
+    s.add_argument("--format", default="png", choices=["png", "pdf"])
+    s.add_argument("--out", default=None, help="output file stem")
+    s.set_defaults(func=cmd_plot)
+
+    s = sub.add_parser("export", help="ParaView view of a history (XDMF into the netCDF)")
+    s.add_argument("history", help="netCDF history written by sphframe")
+    s.add_argument("--xdmf", action="store_true", help="write an XDMF file (the default)")
+    s.add_argument("--out", default=None, help="XDMF file (default HISTORY.xdmf)")
+    s.set_defaults(func=cmd_export)
     return p
 
 

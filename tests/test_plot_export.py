@@ -1,0 +1,82 @@
+"""``sphframe plot`` and ``sphframe export --xdmf`` work from the history file alone."""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from sphframe.cli import main
+
+
+@pytest.fixture(scope="module")
+def history(tmp_path_factory):
+    d = tmp_path_factory.mktemp("hist")
+    path = d / "drop.nc"
+    assert main(["run", "laplace", "--nx", "20", "--t-end", "0.02", "--out", str(path),
+                 "--quiet"]) == 0
+    return path
+
+
+def _png_size(path):
+    with open(path, "rb") as fh:
+        head = fh.read(24)
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def test_plot_writes_snapshots_and_diagnostics(history, tmp_path, capsys):
+    stem = tmp_path / "fig"
+    assert main(["plot", str(history), "--time", "0", "0.02", "--field", "pressure",
+                 "--streamlines", "--out", str(stem)]) == 0
+    snap, diag = f"{stem}-snapshots.png", f"{stem}-diagnostics.png"
+    w, h = _png_size(snap)
+    assert w > 600 and h > 300           # two panels side by side
+    assert os.path.getsize(diag) > 10_000
+    assert main(["plot", str(history), "--format", "pdf", "--out", str(stem)]) == 0
+    with open(f"{stem}-snapshots.pdf", "rb") as fh:
+        assert fh.read(5) == b"%PDF-"
+
+
+def test_plot_unknown_field_is_a_clear_error(history, capsys):
+    assert main(["plot", str(history), "--field", "nope"]) == 2
+    assert "no field 'nope'" in capsys.readouterr().err
+
+
+def test_xdmf_points_into_the_netcdf(history, tmp_path):
+    h5py = pytest.importorskip("h5py")
+    import xarray as xr
+
+    out = tmp_path / "view.xdmf"
+    assert main(["export", str(history), "--xdmf", "--out", str(out)]) == 0
+    root = ET.parse(out).getroot()
+    grids = root.findall("./Domain/Grid/Grid")
+    ds = xr.open_dataset(history)
+    assert len(grids) == ds.sizes["time"]
+    n = ds.sizes["particle"]
+
+    def resolve(item):
+        """Follow an XDMF DataItem (HDF or HyperSlab) with h5py, independently of xarray."""
+        if item.get("ItemType") == "HyperSlab":
+            sel, src = item.findall("DataItem")
+            spec = np.array(sel.text.split(), dtype=int).reshape(3, -1)
+            data = resolve(src)
+            idx = tuple(slice(s, s + c * st, st) for s, st, c in spec.T)
+            return np.squeeze(data[idx])
+        fname, var = item.text.strip().split(":")
+        with h5py.File(os.path.join(out.parent, fname), "r") as f:
+            return f[var][()]
+
+    for k, g in enumerate(grids):
+        assert float(g.find("Time").get("Value")) == pytest.approx(float(ds.time[k]))
+        assert int(g.find("Topology").get("NumberOfElements")) == n
+        xy = resolve(g.find("Geometry/DataItem"))
+        np.testing.assert_array_equal(xy, ds.position.values[k])
+        attrs = {a.get("Name"): resolve(a.find("DataItem")) for a in g.findall("Attribute")}
+        assert {"phase", "pressure", "velocity_x", "velocity_y", "colour"} <= set(attrs)
+        np.testing.assert_array_equal(attrs["pressure"], ds.pressure.values[k])
+        np.testing.assert_array_equal(attrs["velocity_y"], ds.velocity.values[k, :, 1])
+        assert all(v.shape == (n,) for v in attrs.values())
+    ds.close()
