@@ -467,7 +467,7 @@ class Simulation:
 
     _t_stop = None
 
-    def restart(self, path) -> Simulation:
+    def restart(self, path: str | os.PathLike) -> Simulation:
         """Continue from the last record of the history file ``path``.
 
         The simulation must have been built from the same scene (same particles and

@@ -52,3 +52,15 @@ def test_run_writes_history(tmp_path, capsys):
 def test_bad_input_is_a_clear_error(argv, needle, capsys):
     assert main(argv) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_progress_bar_reports_step_dt_and_limit(capsys):
+    from sphframe import Simulation, cases
+
+    sim = Simulation(cases.get("couette").scene(16))
+    sim.run(0.05, progress=True)
+    err = capsys.readouterr().err
+    assert "step" in err and "dt" in err and "viscosity" in err
+    sim2 = Simulation(cases.get("couette").scene(16))
+    sim2.run(0.01, progress=False)
+    assert capsys.readouterr().err == ""
