@@ -153,8 +153,11 @@ class SurfaceTension(Plugin):
         kap = state["curvature"]
         csf_pair_source(nbrs.offsets, nbrs.j, nbrs.f, state.vol, pair_coef, kap, col,
                         self.gamma, nf, source)
+        # the corrector's per-pair coefficients (the integrator's ``pair_coef_acc``), so
+        # that p = gamma kappa C cancels this acceleration exactly
+        acc_coef = state.info.get("pair_coef_acc", pair_coef)
         csf_pair_acceleration(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                              pair_coef, kap, col, self.gamma, state.info["b_fluid"], nf, acc)
+                              acc_coef, kap, col, self.gamma, state.info["b_fluid"], nf, acc)
 
     @hookimpl
     def sph_dt_limit(self):

@@ -96,6 +96,9 @@ class Simulation:
     #: parallel region costs more than it saves there, and on a busy machine each one
     #: can wait a scheduler slice (milliseconds) for its second thread
     parallel_threshold = 20000
+    #: pairs whose density ratio exceeds this get the corrector's coefficient capped at
+    #: ``1/rho_i`` (see :meth:`_acceleration_pairs`)
+    acceleration_cap_ratio = 10.0
 
     def __init__(self, scene, *, threads: int | None = None):
         if threads is not None and (int(threads) != threads or threads < 1):
@@ -360,6 +363,8 @@ class Simulation:
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
         inv_rho = self._inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
+        inv_acc = self._acceleration_pairs(nb, inv_rho)
+        st.info["pair_coef_acc"] = inv_acc      # the corrector's, for balanced forces
         src = self._div / dt
         abal = self._acc_bal
         abal[:] = 0.0
@@ -372,9 +377,9 @@ class Simulation:
         if self._beta > 0.0:
             # density invariance, a fraction beta per natural step (a step shortened to
             # hit an output time relaxes proportionally less)
-            drv = self._volume_displacement(nb, a, inv_rho, self._beta * dt / dt_natural)
+            drv = self._volume_displacement(nb, a, inv_acc, self._beta * dt / dt_natural)
         t4 = time.perf_counter()
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_rho, st.p,
+        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_acc, st.p,
                               st.info["b_fluid"], nf, self._ap)
         v[:nf] += dt * (self._ap + abal)
         # final positions (eq. 23)
@@ -405,6 +410,38 @@ class Simulation:
         interface_inverse_density(nb.offsets, nb.j, st.rho, self._rho_s, self._dist,
                                   st.n_fluid, out)
         return out
+
+    def _acceleration_pairs(self, nb, inv_rho):
+        """Per-pair coefficients of the corrector: ``1/rho_ij``, capped at ``1/rho_i`` for a
+        particle at least :attr:`acceleration_cap_ratio` times denser than its neighbour.
+
+        The pressure equation keeps the path-averaged ``1/rho_ij`` (flux continuity across
+        the interface). In the corrector it lets a heavy particle next to light ones
+        respond to pressure as if it were light (at density ratio 1000 up to ~10 times its
+        own ``1/rho``) while it carries its full mass and feels the viscosity with its own
+        density; that projection is not energy-stable. A heavy drop at rest (gamma = 0,
+        1e-3 m/s random start, ratio 1000) gains speed in the heavy row next to the
+        interface, 3e-3 -> 6e-2 m/s in 10 ms, and the Laplace drop diverges by
+        t ~ 0.02 s. Capped (no particle responds more than its own density allows) the
+        light particles still see the path average, the heavy ones respond less than the
+        pressure equation assumes and the leftover divergence goes over the next steps;
+        the perturbation then decays. A cap of 2/rho_i is not enough (still grows).
+
+        The cap costs exactness of layered hydrostatics: the hydrostatic pressure is an
+        exact discrete solution only with the uncapped coefficients (two layers of ratio
+        2: 0.085 m/s spurious speed with the cap). Hence the cap applies only where the
+        pair's density ratio exceeds ``acceleration_cap_ratio`` (10: the Laplace drop at
+        ratio 10 is stable without it).
+        """
+        if not self._multi_density:
+            return inv_rho
+        st = self.state
+        nf = st.n_fluid
+        rho_i = np.repeat(st.rho[:nf], np.diff(nb.offsets))
+        cap = rho_i > self.acceleration_cap_ratio * st.rho[nb.j[: nb.n_pairs]]
+        if not cap.any():
+            return inv_rho
+        return np.where(cap, np.minimum(inv_rho, 1.0 / rho_i), inv_rho)
 
     def _volume_displacement(self, nb, a, inv_rho, beta):
         """Displacement relaxing the number density by ``beta`` of its error (at ``x*``).

@@ -170,3 +170,15 @@ def test_two_layer_hydrostatic_stays_at_rest():
     # the pair densities share one interface (sphframe.poisson.interface_distance), so
     # the hydrostatic pressure with its slope change is an exact discrete solution
     assert vmax < 1e-6 * np.sqrt(9.81), f"spurious velocity {vmax:.3g} m/s"
+
+
+def test_bubble_rises_with_bounded_velocity_and_constant_area():
+    # coarse bubble-rise (nx = 24, t* to 5): measured mean rise velocity 0.264 m/s over
+    # t* 3-5 (paper, 240 x 480: 0.36 m/s), peak 0.32 m/s, area change 1.9e-3
+    r = cases.get("bubble-rise").validate(24)
+    assert r.extra["Re"] == pytest.approx(35.36, abs=0.01)
+    assert r.extra["Bo"] == pytest.approx(10.20, abs=0.01)
+    assert 0.1 < r.value < 0.5
+    assert 0.0 < r.extra["max_rise_velocity"] < 0.6
+    assert r.extra["centroid_rise_over_r"] > 2.0
+    assert abs(r.extra["area_change"]) < 0.02

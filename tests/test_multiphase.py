@@ -128,3 +128,17 @@ def test_laplace_density_ratio_10_holds_the_jump():
     ring = (rr > 1.1) & (rr < 1.2)
     assert p[ring].std() < 0.1
     assert np.all(np.isfinite(ds.velocity.values))
+
+
+def test_laplace_density_ratio_1000_stays_finite_and_holds_its_jump():
+    # drop 1000 times lighter (rho 1), nx = 30, 1760 steps to t = 0.01 s: before the
+    # corrector cap the run diverged by t ~ 0.02 s; measured dp 1.068 -> 1.085 (coarse:
+    # the jump is 8 % high at this resolution), capillary number 3.5e-3 -> 5.3e-3
+    sim = Simulation(laplace_scene(30, rho_ratio=1000.0))
+    ds = sim.run(0.01, 0.002)
+    assert np.all(np.isfinite(ds.velocity.values)) and np.all(np.isfinite(ds.pressure.values))
+    dp = ds.pressure_jump.values[1:]
+    assert np.all(np.abs(dp - 1.0) < 0.12), dp
+    assert np.all(ds.capillary_number.values < 0.02)
+    a = ds.drop_area.values
+    assert abs(a[-1] / a[0] - 1.0) < 1e-3

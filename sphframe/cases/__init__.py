@@ -126,6 +126,7 @@ class Case:
 
 
 def _registry():
+    from .bubble import BubbleRise
     from .couette import Couette
     from .hydrostatic import Hydrostatic
     from .laplace import Laplace, LaplaceSweep, SquareDrop
@@ -133,7 +134,7 @@ def _registry():
     from .taylor_green import TaylorGreen
 
     return {c.name: c for c in (Couette(), Poiseuille(), TaylorGreen(), Hydrostatic(),
-                                Laplace(), LaplaceSweep(), SquareDrop())}
+                                Laplace(), LaplaceSweep(), SquareDrop(), BubbleRise())}
 
 
 def names() -> list[str]:
