@@ -184,6 +184,8 @@ class Simulation:
         self.timers = {"neighbours": 0.0, "geometry": 0.0, "auxiliary": 0.0, "forces": 0.0,
                        "ppe_assemble": 0.0, "ppe_solve": 0.0, "update": 0.0, "output": 0.0}
         hook.sph_configure(scene=scene, state=st)
+        log.info("scene '%s': %d fluid and %d wall particles, dx = %g, plugins: %s",
+                 scene.name, st.n_fluid, st.n_boundary, dx, ", ".join(scene.plugin_names))
         self._ref_mask_side = scene.pressure_reference
         self._good = None
         self.dt_floor = 0.0
@@ -600,6 +602,7 @@ class Simulation:
                     try:
                         self.step()
                     except SimulationDiverged as exc:
+                        log.error("run stopped: %s", exc)
                         # the state is the last good step: keep it in full, then stop
                         writer.write(self.diagnostics())
                         writer.set_attr("stopped", str(exc))
@@ -618,6 +621,8 @@ class Simulation:
             self._t_stop = None
             bar.close()
             writer.close()
+        log.info("reached t = %g s in %d steps%s", self.state.t, steps,
+                 "" if tmp is not None else f"; history in {out}")
         ds = open_history(out).load()
         ds.close()
         if tmp is not None:

@@ -305,8 +305,12 @@ class AMGSolver:
         self.ml = None
 
     def _setup(self, a):
+        import logging
+
         import pyamg
 
+        logging.getLogger("sphframe").debug("%s: AMG setup for %d unknowns", self.name,
+                                            a.shape[0])
         t0 = time.perf_counter()
         self.ml = pyamg.ruge_stuben_solver(a, max_coarse=50)
         self.m = self.ml.aspreconditioner(cycle="V")
