@@ -20,6 +20,7 @@ import numba as nb
 import numpy as np
 
 from sphframe.hookspecs import hookimpl
+from sphframe.operators import velocity_gradient
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number
 
@@ -71,33 +72,6 @@ def fickian_kernel(offsets, j, rx, ry, f, vol, v, coef, cap, dr):
         dr[i, 1] += sy
 
 
-@nb.njit(parallel=True, cache=True)
-def correct_field(offsets, j, rx, ry, f, vol, binv, v, dr, out):
-    """``out_i = v_i + (dr_i . grad) v_i``: the field carried to the shifted position."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        gxx = 0.0
-        gxy = 0.0
-        gyx = 0.0
-        gyy = 0.0
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            c = vol[jj] * f[k]
-            du = c * (v[jj, 0] - v[i, 0])
-            dv = c * (v[jj, 1] - v[i, 1])
-            gxx += du * rx[k]
-            gxy += du * ry[k]
-            gyx += dv * rx[k]
-            gyy += dv * ry[k]
-        # grad v = G B; (grad v) . dr
-        ux = (gxx * binv[i, 0, 0] + gxy * binv[i, 1, 0]) * dr[i, 0] + \
-             (gxx * binv[i, 0, 1] + gxy * binv[i, 1, 1]) * dr[i, 1]
-        uy = (gyx * binv[i, 0, 0] + gyy * binv[i, 1, 0]) * dr[i, 0] + \
-             (gyx * binv[i, 0, 1] + gyy * binv[i, 1, 1]) * dr[i, 1]
-        out[i, 0] = ux
-        out[i, 1] = uy
-
-
 class Shifting(Plugin):
     """Particle shifting.
 
@@ -129,10 +103,11 @@ class Shifting(Plugin):
         self._displace(state, nbrs, dt, dr)
         if self.correct_velocity:
             nf = state.n_fluid
-            dv = np.empty((nf, 2))
-            correct_field(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                          state.info["b_all"], state.v, dr, dv)
-            state.v[:nf] += dv
+            # carry the velocity to the shifted position: v += (grad v) . dr
+            g = np.empty((nf, 2, 2))
+            velocity_gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
+                              state.info["b_all"], state.v, g)
+            state.v[:nf] += np.einsum("iml,il->im", g, dr)
 
     def _displace(self, state, nbrs, dt, dr):
         nf = state.n_fluid

@@ -17,6 +17,7 @@ particle volume ``V_j = 1/psi_j``. Only the fluid particles ``i < n_query`` are 
 from __future__ import annotations
 
 import numba as nb
+import numpy as np
 
 
 @nb.njit(parallel=True, cache=True)
@@ -104,8 +105,9 @@ def gradient(offsets, j, rx, ry, f, vol, binv, phi, n_limit, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def divergence(offsets, j, rx, ry, f, vol, binv, u, out):
-    """Corrected divergence of a vector field: ``tr(grad u)`` with eq. 7 per component."""
+def velocity_gradient(offsets, j, rx, ry, f, vol, binv, u, out):
+    """Corrected gradient of a vector field (eq. 7 per component):
+    ``out[i, m, l] = d u_m / d x_l`` at particle ``i``."""
     n = offsets.shape[0] - 1
     for i in nb.prange(n):
         gxx = 0.0
@@ -121,9 +123,18 @@ def divergence(offsets, j, rx, ry, f, vol, binv, u, out):
             gxy += du * ry[k]
             gyx += dv * rx[k]
             gyy += dv * ry[k]
-        # (grad u)_{ml} = G_{mk} B_{kl}; divergence is its trace
-        out[i] = (gxx * binv[i, 0, 0] + gxy * binv[i, 1, 0]
-                  + gyx * binv[i, 0, 1] + gyy * binv[i, 1, 1])
+        # (grad u)_{ml} = G_{mk} B_{kl}
+        out[i, 0, 0] = gxx * binv[i, 0, 0] + gxy * binv[i, 1, 0]
+        out[i, 0, 1] = gxx * binv[i, 0, 1] + gxy * binv[i, 1, 1]
+        out[i, 1, 0] = gyx * binv[i, 0, 0] + gyy * binv[i, 1, 0]
+        out[i, 1, 1] = gyx * binv[i, 0, 1] + gyy * binv[i, 1, 1]
+
+
+def divergence(offsets, j, rx, ry, f, vol, binv, u, out):
+    """Corrected divergence of a vector field: the trace of :func:`velocity_gradient`."""
+    g = np.empty((offsets.shape[0] - 1, 2, 2))
+    velocity_gradient(offsets, j, rx, ry, f, vol, binv, u, g)
+    out[:] = g[:, 0, 0] + g[:, 1, 1]
 
 
 @nb.njit(parallel=True, cache=True)
