@@ -47,6 +47,7 @@ from .poisson import (
     AMGSolver,
     SolveFailed,
     assemble,
+    cap_heavy_pairs,
     flux_divergence,
     interface_distance,
     interface_inverse_density,
@@ -153,6 +154,7 @@ class Simulation:
         self._multi_density = len({f.rho for f in scene.fluids}) > 1
         self._rho_s = st.rho.copy()
         self._pair_buf = None
+        self._acc_buf = None
         self.state = st
 
         margin = (wall_layers(h, dx) + 2) * dx
@@ -437,13 +439,12 @@ class Simulation:
         """
         if not self._multi_density:
             return inv_rho
-        st = self.state
-        nf = st.n_fluid
-        rho_i = np.repeat(st.rho[:nf], np.diff(nb.offsets))
-        cap = rho_i > self.acceleration_cap_ratio * st.rho[nb.j[: nb.n_pairs]]
-        if not cap.any():
-            return inv_rho
-        return np.where(cap, np.minimum(inv_rho, 1.0 / rho_i), inv_rho)
+        if self._acc_buf is None or self._acc_buf.shape[0] < nb.n_pairs:
+            self._acc_buf = np.empty(int(nb.n_pairs * 1.2) + 16)
+        out = self._acc_buf[: nb.n_pairs]
+        cap_heavy_pairs(nb.offsets, nb.j, self.state.rho, inv_rho,
+                        self.acceleration_cap_ratio, out)
+        return out
 
     def _volume_displacement(self, nb, a, inv_rho, beta):
         """Displacement relaxing the number density by ``beta`` of its error (at ``x*``).

@@ -140,6 +140,20 @@ def interface_inverse_density(offsets, j, rho, rho_s, dist, n_fluid, out):
 
 
 @nb.njit(parallel=True, cache=True)
+def cap_heavy_pairs(offsets, j, rho, inv_rho_pair, ratio, out):
+    """``out = inv_rho_pair``, but at most ``1/rho_i`` where ``rho_i > ratio * rho_j``."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        ri = rho[i]
+        lim = 1.0 / ri
+        for k in range(offsets[i], offsets[i + 1]):
+            c = inv_rho_pair[k]
+            if ri > ratio * rho[j[k]] and c > lim:
+                c = lim
+            out[k] = c
+
+
+@nb.njit(parallel=True, cache=True)
 def harmonic_pair_coefficients(offsets, j, beta, n_fluid, out):
     """Per-pair harmonic mean ``2 b_i b_j / (b_i + b_j)`` (boundary pairs: ``b_i``)."""
     n = offsets.shape[0] - 1
