@@ -424,6 +424,8 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
             _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo,
                     rio, cinv, xs, bs, ws)
             rz_new = _dot(r, z)
+            if not (rz > 0.0 and np.isfinite(rz_new)):
+                break                       # the preconditioner broke down
             beta = rz_new / rz
             rz = rz_new
             for i in range(n):
@@ -504,6 +506,15 @@ def _sparsify(ptr, idx, val, drop, out_ptr, out_idx, out_val):
             if idx[k] == i:
                 d[i] += val[k]
     d = np.abs(d)
+    # each row's strongest off-diagonal coupling is kept whatever its size: a row whose
+    # couplings are all weak against its neighbours' diagonals (a light particle cut off
+    # among heavy ones at a density ratio of 1000) would otherwise lose all of them and,
+    # its row sum being zero, its diagonal with them (a zero pivot in the smoother)
+    strongest = np.zeros(n)
+    for i in range(n):
+        for k in range(ptr[i], ptr[i + 1]):
+            if idx[k] != i:
+                strongest[i] = max(strongest[i], abs(val[k]))
     q = 0
     out_ptr[0] = 0
     for i in range(n):
@@ -512,7 +523,9 @@ def _sparsify(ptr, idx, val, drop, out_ptr, out_idx, out_val):
         for k in range(ptr[i], ptr[i + 1]):
             j = idx[k]
             v = val[k]
-            if j != i and abs(v) <= drop * np.sqrt(d[i] * d[j]):
+            av = abs(v)
+            if (j != i and av <= drop * np.sqrt(d[i] * d[j]) and av < strongest[i]
+                    and av < strongest[j]):
                 lump += v
                 continue
             if j == i:
@@ -535,9 +548,11 @@ def _sparsify(ptr, idx, val, drop, out_ptr, out_idx, out_val):
 
 
 def sparsified(a, drop, sort=True):
-    """``a`` without its weak off-diagonal entries (``|a_ij| <= drop sqrt(|a_ii a_jj|)``),
-    each dropped entry added to its row's diagonal: the row sums are kept, the pattern
-    stays symmetric, an M-matrix stays one. The preconditioner is built on it."""
+    """``a`` without its weak off-diagonal entries (``|a_ij| <= drop sqrt(|a_ii a_jj|)``,
+    unless the entry is the strongest coupling of row ``i`` or of row ``j``), each dropped
+    entry added to its row's diagonal: the row sums are kept, the pattern stays symmetric,
+    an M-matrix stays one and no row is left without a coupling. The preconditioner is
+    built on it."""
     a = a.tocsr()
     n = a.shape[0]
     ptr = np.empty(n + 1, dtype=np.int64)

@@ -205,11 +205,43 @@ def test_sparsified_keeps_symmetry_and_row_sums(make_cloud):
     rs_a = np.asarray(a.sum(axis=1)).ravel()
     rs_s = np.asarray(s.sum(axis=1)).ravel()
     np.testing.assert_allclose(rs_s, rs_a, rtol=0, atol=1e-12 * abs(a).max())
-    # the kept entries are the strong ones, unchanged off the diagonal
+    # the kept entries are the strong ones (or a row's strongest), unchanged off the
+    # diagonal
     d = np.abs(a.diagonal())
     c_ = s.tocoo()
     off = c_.row != c_.col
-    assert np.all(np.abs(c_.data[off]) > 0.02 * np.sqrt(d[c_.row[off]] * d[c_.col[off]]))
+    strongest = np.abs(a - sp.diags(a.diagonal())).max(axis=1).toarray().ravel()
+    kept = c_.data[off]
+    assert np.all((np.abs(kept) > 0.02 * np.sqrt(d[c_.row[off]] * d[c_.col[off]]))
+                  | (np.abs(kept) >= strongest[c_.row[off]])
+                  | (np.abs(kept) >= strongest[c_.col[off]]))
+
+
+def test_sparsified_keeps_a_coupling_of_a_particle_cut_off_by_a_contrast(make_cloud):
+    # a particle whose coefficient is 1000 times below its neighbours' (a light particle
+    # cut off among heavy ones in a break-up at density ratio 1000) has only couplings
+    # that are weak against sqrt(a_ii a_jj); dropping them all, with its row sum zero,
+    # left a zero diagonal and the smoother divided by it (a ZeroDivisionError from the
+    # preconditioned CG in bubble-breakup)
+    from sphframe.poisson import sparsified
+
+    c = make_cloud(20, jitter=0.1, seed=3, periodic=True)
+    beta = np.ones(c.n)
+    beta[210] = 1e-3
+    a, _ = assemble(c.nbrs, c.vol, beta, c.n, pin=0)
+    s = sparsified(a, 0.02)
+    d = np.abs(a.diagonal())
+    row = a.getrow(210).tocoo()
+    weak = np.abs(row.data[row.col != 210]) <= 0.02 * np.sqrt(d[210] * d[row.col[row.col != 210]])
+    assert weak.all()                               # the case the rule must survive
+    assert s.diagonal()[1:].min() > 0.0             # row 0 is the pinned one
+    assert abs(s - s.T).max() <= 1e-14 * abs(a).max()
+    rng = np.random.default_rng(5)
+    rhs = rng.standard_normal(c.n)
+    phi = AMGSolver(rtol=1e-10).solve(a, rhs.copy(), pin=0)
+    b = rhs - rhs.mean()
+    b[0] = 0.0
+    assert np.linalg.norm(a @ phi - b) <= 1e-9 * np.linalg.norm(b)
 
 
 def test_refresh_and_permute_keep_the_solution(make_cloud):
