@@ -19,12 +19,14 @@ import time
 import numpy as np
 
 from . import registry
-from .geometry import lattice, wall_layers
+from .boundary import DIRICHLET, check_condition
+from .boundary import resolve as resolve_conditions
+from .geometry import SIDE_AXIS, SIDES, lattice, wall_layers
 from .hookspecs import hookimpl
 from .kernel import SUPPORT, kernel_values, w0
 from .neighbours import Neighbours, Space
-from .operators import correction_tensors, number_density
-from .state import CORE_FIELDS, ParticleState
+from .pairs import NONE, correction, number_density
+from .state import CORE_FIELDS, QUANTITIES, WALL_FIELDS, ParticleState
 
 log = logging.getLogger("sphframe")
 
@@ -68,9 +70,10 @@ class Model:
     """What a scheme advances: scene, plugin manager, state, space, neighbour lists.
 
     ``geometry()`` brings the neighbour lists, the number density ``psi``, the volumes
-    ``1/psi`` and the correction tensors (``state.info["b_all"]``, ``["b_fluid"]``,
-    ``["tr_a"]``) to the current positions; ``fresh`` says whether they are current.
-    ``timers`` accumulates wall time per phase of the step (:data:`TIMER_NAMES`).
+    ``1/psi`` and the core quantities some plugin or the scheme requested (correction
+    tensors, ``tr a``: ``state.quantity(name)``) to the current positions; ``fresh`` says
+    whether they are current. ``timers`` accumulates wall time per phase of the step
+    (:data:`TIMER_NAMES`).
     """
 
     def __init__(self, scene, pm, state, space, nbrs, psi0, threads_requested,
@@ -92,6 +95,28 @@ class Model:
         self.threads = 1
         self.fresh = False
         self.timers = dict.fromkeys(TIMER_NAMES, 0.0)
+        self._correction = None
+
+    def request(self, names) -> None:
+        """Allocate the core quantities ``names`` (:data:`~sphframe.state.QUANTITIES`) that
+        the geometry computes; the others are never built."""
+        st = self.state
+        nf, dim = st.n_fluid, st.dim
+        names = set(names)
+        st._quantities["number_density"] = self.psi
+        arrays = {}
+        for name, shape in (("correction_all", (nf, dim, dim)),
+                            ("correction_fluid", (nf, dim, dim)), ("moment_trace", (nf,))):
+            if name in names:
+                arrays[name] = st._quantities[name] = np.zeros(shape)
+        if arrays:
+            self._correction = (arrays.get("correction_all", np.empty((0, dim, dim))),
+                                arrays.get("correction_fluid", np.empty((0, dim, dim))),
+                                arrays.get("moment_trace", NONE),
+                                "correction_all" in arrays, "correction_fluid" in arrays,
+                                "moment_trace" in arrays)
+        #: the quantities requested, including those a scheme sets itself
+        self.requested = names | {"number_density"}
 
     # ---- threads, order, geometry -----------------------------------------------------
     def set_threads(self) -> None:
@@ -108,13 +133,28 @@ class Model:
         self.threads = min(int(n), numba.config.NUMBA_NUM_THREADS)
         numba.set_num_threads(self.threads)
 
-    def sort(self):
-        """Re-sort the fluid particles by cell (locality); returns the permutation."""
+    def sort(self, notify=True):
+        """Re-sort the fluid particles by cell (locality); returns the permutation. The
+        plugins hear of it through ``sph_reordered`` (unless ``notify`` is False: the
+        build's first sort, before they are configured)."""
         st = self.state
         perm = self.nbrs.sort_order(st.x[: st.n_fluid])
         st.reorder_fluid(perm)
         self.nbrs.invalidate()
+        if notify:
+            self.hook.sph_reordered(state=st, perm=perm)
         return perm
+
+    def moved(self, old_ids):
+        """The fluid slots were rearranged (a rollback or a restart put other values in
+        them): tell the plugins the permutation from the order of ``old_ids`` (the ids
+        before) to the current one (``sph_reordered``), unless nothing moved."""
+        st = self.state
+        if np.array_equal(old_ids, st.ids):
+            return
+        where = np.empty(st.n_fluid, dtype=np.int64)
+        where[old_ids] = np.arange(st.n_fluid)
+        self.hook.sph_reordered(state=st, perm=where[st.ids])
 
     def geometry(self, volumes=True):
         """Neighbour lists, ``psi``, volumes and correction tensors at the current
@@ -128,8 +168,9 @@ class Model:
         if volumes:
             number_density(nb.offsets, nb.j, nb.w, self.w0, self.psi)
             st.vol[:nf] = 1.0 / self.psi
-        correction_tensors(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, nf,
-                           st.info["b_all"], st.info["b_fluid"], st.info["tr_a"])
+        q = self._correction
+        if q is not None:
+            correction(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, nf, *q)
         t2 = time.perf_counter()
         self.timers["neighbours"] += t1 - t0
         self.timers["geometry"] += t2 - t1
@@ -157,12 +198,68 @@ def _phases(scene, x):
     return phase
 
 
-def _check_requires(scene, st):
+def _check_requires(scene, st, scheme):
+    """Every name a plugin requires is a declared field or a core quantity; returns the
+    core quantities requested (by the plugins and the scheme)."""
+    wanted = set(getattr(scheme, "requires", ()))
     for p in scene.plugins:
         for f in getattr(p, "requires", ()):
-            if not st.has(f):
+            if f in QUANTITIES:
+                wanted.add(f)
+            elif not st.has(f):
                 raise ValueError(f"plugin '{registry.plugin_name(p)}' requires field '{f}', "
                                  f"which no plugin of the scene declares")
+    return wanted
+
+
+def _own_sides(scene, xb):
+    """The side each boundary particle lies deepest behind (ties in SIDES order)."""
+    lo, hi = scene.domain.lo, scene.domain.hi
+    depth = np.full((xb.shape[0], len(SIDES)), -np.inf)
+    for k, s in enumerate(SIDES):
+        if scene.side_kinds.get(s) != "wall":
+            continue
+        axis, sign = SIDE_AXIS[s]
+        plane = hi[axis] if sign > 0 else lo[axis]
+        depth[:, k] = sign * (xb[:, axis] - plane)
+    return np.argmax(depth, axis=1)
+
+
+def _wall_geometry(st, own_side, scene):
+    """``wall_normal`` / ``wall_offset`` of the boundary particles from their own sides."""
+    nf = st.n_fluid
+    lo, hi = scene.domain.lo, scene.domain.hi
+    normal, offset = st["wall_normal"], st["wall_offset"]
+    for k, s in enumerate(SIDES):
+        sel = np.flatnonzero(own_side == k) + nf
+        if sel.size == 0:
+            continue
+        axis, sign = SIDE_AXIS[s]
+        plane = hi[axis] if sign > 0 else lo[axis]
+        nvec = np.zeros(st.dim)
+        nvec[axis] = -sign
+        normal[sel] = nvec
+        offset[sel] = nvec[axis] * plane
+
+
+def _conditions(scene, st, own_side):
+    """Resolve the plugins' stated wall conditions to the boundary particles, and put the
+    Dirichlet values in the fields' boundary entries."""
+    for fname, stated in getattr(scene, "field_conditions", {}).items():
+        if not st.has(fname):
+            raise ValueError(f"plugin '{scene.condition_owner[fname]}' states boundary "
+                             f"conditions for field '{fname}', which no plugin of the scene "
+                             f"declares")
+        spec = st.specs[fname]
+        m = int(np.prod(spec.shape)) if spec.shape else 1
+        for s, cond in stated.items():
+            check_condition(scene.condition_owner[fname], fname, s, cond, m)
+        bc = resolve_conditions(spec, stated, st.x, st.n_fluid, scene.domain, own_side,
+                                [s for s in SIDES if scene.side_kinds.get(s) == "wall"])
+        st._boundary[fname] = bc
+        arr = st[fname].reshape(st.n, -1)
+        dirichlet = bc.kind == DIRICHLET
+        arr[dirichlet] = bc.value[dirichlet]
 
 
 def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_every=20,
@@ -172,8 +269,9 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     ``fields``: extra :class:`~sphframe.state.FieldSpec` the scheme needs (allocated
     after the core's, before the plugins'). ``neighbour_skin``: Verlet skin of the
     neighbour candidates in units of ``h``. ``scheme`` (the scheme that will advance the
-    model) is handed to the plugins' ``sph_configure``. The state ends sorted by cell,
-    configured, without geometry (``Model.fresh`` is False).
+    model) is handed to the plugins' ``sph_configure``; its ``requires`` (core quantities)
+    join the plugins'. The state ends sorted by cell, configured, without geometry
+    (``Model.fresh`` is False).
     """
     threads = check_threads(threads)
     pm = registry.build_manager(scene.plugins, core=_Core())
@@ -192,10 +290,13 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
         st.allocate(spec)
     for spec in fields:
         st.allocate(spec)
+    if xb.shape[0]:
+        for spec in WALL_FIELDS:
+            st.allocate(spec)
     for specs in hook.sph_declare_fields(scene=scene):
         for spec in specs or ():
             st.allocate(spec)
-    _check_requires(scene, st)
+    wanted = _check_requires(scene, st, scheme)
     nf = st.n_fluid
     st.ids = np.arange(nf)
     st.x[:nf] = xf
@@ -204,11 +305,17 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     st.phase[:nf] = phase
     st.phase[nf:] = -1
     start = nf
+    own_side = np.empty(xb.shape[0], dtype=np.int64)
     for b in blocks:
         m = b["x"].shape[0]
         for name, values in (b.get("fields") or {}).items():
             st[name][start:start + m] = values
+        own_side[start - nf:start - nf + m] = (b["side"] if b.get("side") is not None
+                                               else _own_sides(scene, b["x"]))
         start += m
+    if xb.shape[0]:
+        _wall_geometry(st, own_side, scene)
+    _conditions(scene, st, own_side)
     rho = np.array([f.rho for f in scene.fluids])
     st.rho[:nf] = rho[phase]
     st.rho[nf:] = rho.max()
@@ -233,10 +340,8 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     model = Model(scene, pm, st, space, nbrs, 1.0 / v_lattice, threads, parallel_threshold,
                   resort_every)
     model.set_threads()
-    model.sort()
-    st.info["b_all"] = np.zeros((nf, 2, 2))
-    st.info["b_fluid"] = np.zeros((nf, 2, 2))
-    st.info["tr_a"] = np.zeros(nf)
+    model.sort(notify=False)
+    model.request(wanted)
     hook.sph_configure(scene=scene, state=st, scheme=scheme)
     log.info("scene '%s': %d fluid and %d wall particles, dx = %g, plugins: %s",
              scene.name, st.n_fluid, st.n_boundary, dx, ", ".join(scene.plugin_names))

@@ -37,10 +37,9 @@ class SimulationDiverged(RuntimeError):
         return self
 
 
+#: what to change when one of the core's own limits collapses (a plugin's limit carries
+#: its own hint: ``sph_dt_limit`` returns ``(dt, reason, hint)``)
 SUGGESTIONS = {
-    "surface tension": "the capillary time-step limit dominates; reduce dx or gamma, or check "
-                       "the density ratio of the phases",
-    "viscosity": "the viscous limit dominates; a lower viscosity or coarser dx relaxes it",
     "CFL": "velocities grew large; check forces and boundary velocities, or lower cfl",
     "force": "accelerations grew large; check body forces and the electric field",
     "dt_max": "the time step was forced by dt_max; lower dt_max to the physical limits",
@@ -49,7 +48,9 @@ SUGGESTIONS = {
 }
 
 
-def likely_cause(dt_reason: str) -> tuple[str, str]:
+def likely_cause(dt_reason: str, hint: str = "") -> tuple[str, str]:
+    if hint:
+        return f"time step limited by {dt_reason}", hint
     for key, text in SUGGESTIONS.items():
         if dt_reason.startswith(key):
             return f"time step limited by {dt_reason}", text
@@ -66,7 +67,7 @@ def check_state(sim) -> None:
     p = st.p[:nf]
 
     def fail(check, message, idx=None, cause=None, suggestion=None):
-        c, s = likely_cause(st.dt_reason)
+        c, s = likely_cause(st.dt_reason, st.dt_hint)
         kw = {}
         if idx is not None:
             kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),

@@ -81,9 +81,6 @@ from .provenance import history_attrs, version
 
 log = logging.getLogger(__name__)
 
-RENAME = {"x": "position", "v": "velocity", "p": "pressure", "phi": "electric_potential",
-          "E": "electric_field", "q": "free_charge_density"}
-
 #: suffix of the folder of record files next to a history being written
 RECORDS = ".records"
 #: values of the ``run_status`` attribute, and of :func:`run_state`
@@ -189,7 +186,7 @@ def _define_records(ds, sim, fields, n):
     for name in fields:
         spec = specs[name]
         dims = ("time", "particle") + (("spatial",) if spec.shape == (2,) else ())
-        var = ds.createVariable(RENAME.get(name, name), spec.dtype, dims, zlib=False,
+        var = ds.createVariable(spec.stored_as, spec.dtype, dims, zlib=False,
                                 fletcher32=True,
                                 chunksizes=(1, n) + ((2,) if len(dims) == 3 else ()))
         var.units = spec.units
@@ -242,7 +239,8 @@ class HistoryWriter:
             base, times, files = _parts_of(self.path)
             with netCDF4.Dataset(base) as ds:
                 names = set(ds.variables)
-            self.fields = [n for n in sim.saved_fields() if RENAME.get(n, n) in names]
+            self.fields = [n for n in sim.saved_fields()
+                           if st.specs[n].stored_as in names]
             self._parts = [(os.path.abspath(base), times)] + \
                           [(os.path.abspath(f), t) for f, t in files]
             self.k = len(times) + len(files)
@@ -321,7 +319,7 @@ class HistoryWriter:
             ds["step"][0] = st.step
             ds["dt"][0] = st.dt
             for name in self.fields:
-                ds[RENAME.get(name, name)][0] = st.fluid_by_id(name)
+                ds[st.specs[name].stored_as][0] = st.fluid_by_id(name)
             for key, val in diagnostics.items():
                 var = ds.createVariable(key, "f8", ("time",), fill_value=np.nan,
                                         fletcher32=True)

@@ -1,9 +1,33 @@
 """The plugin contract: every hook a scheme or the build calls, in the order of a run.
 
 Hooks are called once per step per plugin with whole arrays; implementations hand them to
-numba kernels. An implementation may accept any subset of a hook's arguments. A plugin
-class may set ``requires`` and ``provides`` (tuples of field names): the registry orders
-plugins so that a provider's ``sph_auxiliary`` runs before its consumers'.
+numba kernels (the public operators of :mod:`sphframe.operators` are such kernels). An
+implementation may accept any subset of a hook's arguments. The guide for plugin authors,
+with the order of the hooks in one step of each scheme, is ``docs/plugins.md``.
+
+Declared data. A plugin reads only what is declared:
+
+* fields: per-particle arrays of length ``n`` (fluid particles first, then boundary
+  particles), declared with :class:`~sphframe.state.FieldSpec` in ``sph_declare_fields``
+  (its own) or by the core (``x``, ``v``, ``p``, ``rho``, ``phase``, ``vol``, ``acc``,
+  ``dr``; ``wall_normal``, ``wall_offset`` when a boundary supplies particles);
+* core quantities, computed only when some plugin or the scheme names them in its
+  ``requires`` and read with ``state.quantity(name)``: ``correction_all`` and
+  ``correction_fluid`` (the inverse moment matrices ``B`` of eq. 7 over all neighbours and
+  over fluid neighbours, shape ``(n_fluid, dim, dim)``), ``moment_trace`` (``tr a``,
+  ``(n_fluid,)``), ``number_density`` (``psi``), ``projection_coefficients`` (the pressure
+  equation's per-pair ``1/rho_ij``, after the step's solve); see
+  :data:`sphframe.state.QUANTITIES`;
+* boundary conditions of fields (``state.boundary(name)``), stated by the fields' owners in
+  ``sph_boundary_conditions``;
+* the neighbour lists ``nbrs`` (CSR: ``offsets``, ``j``, and per pair ``rx``, ``ry``,
+  ``w`` = ``W_ij``, ``f`` = ``F_ij``; see :mod:`sphframe.neighbours`).
+
+A plugin class (or instance) sets ``requires`` (fields of other plugins and core
+quantities it reads) and ``provides`` (fields it computes in ``sph_auxiliary`` for
+others): the registry orders plugins so that a provider's ``sph_auxiliary`` runs before its
+consumers', and the build fails early when a required field is not declared. No plugin
+reads another plugin's object or names another plugin: what they share is a field.
 
 Acceleration convention: ``sph_forces`` adds *accelerations* (force per unit mass, m s-2)
 into ``acc``; a force density ``f`` enters as ``f / rho_i``.
@@ -23,7 +47,16 @@ hookimpl = pluggy.HookimplMarker(PROJECT)
 @hookspec
 def sph_validate(scene):
     """Check the plugin's parameters against the scene; raise ``ValueError`` naming the
-    parameter, its value and the allowed range. Called while the simulation is built."""
+    parameter, its value and the allowed range. Called while the scene is built."""
+
+
+@hookspec
+def sph_sides(scene):
+    """Return ``{side: kind}`` for the sides of the domain this boundary plugin claims:
+    ``"wall"`` (boundary particles behind the side, where fields take the conditions of
+    ``sph_boundary_conditions``) or ``"periodic"``. Every side of the domain
+    (``left``, ``right``, ``bottom``, ``top``) must be claimed by exactly one plugin; the
+    scene fails at construction otherwise. The claims are ``scene.side_kinds``."""
 
 
 @hookspec(firstresult=True)
@@ -34,9 +67,11 @@ def sph_space(scene):
 
 @hookspec
 def sph_boundary_particles(scene, dx, h):
-    """Return boundary particles the plugin owns, as a dict with ``x`` (m, 2), ``v``
-    (m, 2) and optional ``fields`` (name -> per-particle values for these particles).
-    Boundary particles never move; their velocity is the prescribed wall velocity."""
+    """Return the boundary particles the plugin owns, as a dict with ``x`` (m, dim), ``v``
+    (m, dim, the prescribed wall velocity), ``side`` (m,) the index in
+    :data:`sphframe.geometry.SIDES` of the side each particle lies deepest behind
+    (optional: the core finds it from the positions) and optional ``fields`` (name ->
+    per-particle values for these particles). Boundary particles never move."""
 
 
 @hookspec
@@ -46,15 +81,27 @@ def sph_declare_fields(scene):
 
 
 @hookspec
+def sph_boundary_conditions(scene):
+    """Return ``{field: {side: condition}}`` for fields whose wall conditions this plugin
+    owns (normally the fields it declares; the wall plugin states the velocity's), with
+    conditions from :mod:`sphframe.boundary`: ``Dirichlet(value)``, ``Neumann(flux)``,
+    ``INSULATED``, ``Slip(value)`` (vector fields). A wall side not named is insulated
+    (zero flux). Naming a periodic side or a side without a wall, or a (field, side) that
+    another plugin names too, fails at scene construction. The core resolves the conditions
+    to the wall particles at the build: ``state.boundary(field)``, read by the operators."""
+
+
+@hookspec
 def sph_configure(scene, state, scheme):
-    """Fill initial values of the plugin's fields and precompute constants.
+    """Fill initial values of the plugin's fields and precompute constants; allocate the
+    buffers the step reuses.
 
     ``scheme`` is the time-stepping scheme that will run (None when a plugin is configured
     outside a simulation). A plugin adapts to what the step provides through its
     attributes: ``scheme.balanced_forces`` (False: the step never calls
-    ``sph_balanced_forces``, so a force with a balanced form goes into ``sph_forces``) and
-    ``scheme.own_density_forces`` (True: a force density enters as ``f / rho_i`` with the
-    particle's own density, as the paper's eq. 19 writes it)."""
+    ``sph_interfacial_potentials``, so a force with a balanced form goes into
+    ``sph_forces``) and ``scheme.own_density_forces`` (True: a force density enters as
+    ``f / rho_i`` with the particle's own density, as the paper's eq. 19 writes it)."""
 
 
 # ---- every step -----------------------------------------------------------------------
@@ -67,13 +114,14 @@ def sph_auxiliary(state, nbrs):
 
 @hookspec
 def sph_forces(state, nbrs, acc):
-    """Add accelerations (m s-2) of fluid particles into ``acc`` (shape (n_fluid, 2))."""
+    """Add accelerations (m s-2) of fluid particles into ``acc`` (shape (n_fluid, dim))."""
 
 
 @hookspec
 def sph_dt_limit(state):
-    """Return ``(dt_max, reason)`` or None; the step is the minimum of all limits and the
-    CFL limit ``0.25 h / |v|max``."""
+    """Return ``(dt_max, reason)`` or ``(dt_max, reason, hint)`` or None; the step is the
+    minimum of all limits and the CFL limit ``0.25 h / |v|max``. ``hint`` says what to
+    change when this limit collapses (the run guards print it)."""
 
 
 @hookspec
@@ -82,25 +130,44 @@ def sph_displacement(state, nbrs, dt, dr):
 
 
 @hookspec
-def sph_balanced_forces(state, nbrs, pair_coef, acc_coef, source, acc):
-    """Add a force that the pressure must balance exactly, in the projection's own
-    discrete form, at the intermediate positions ``x*`` (``nbrs`` is their neighbour list).
+def sph_interfacial_potentials(state, nbrs):
+    """Return a list of ``(phi, c)`` or ``(phi, c, mean)`` (arrays over the particles, at
+    least ``n_fluid`` long): forces the pressure must balance exactly, each the force
+    density ``phi grad c`` (N m-3), given at the projection's positions (``nbrs`` is their
+    neighbour list).
 
-    For a force density ``grad Psi`` (e.g. capillary pressure ``gamma kappa C``), add the
-    pressure equation's Laplacian of ``Psi``, ``2 sum_j V_j F_ij c_ij (Psi_i - Psi_j)``,
-    into ``source`` (s-2, fluid particles) and the pressure-gradient form
-    ``B_i sum_j V_j (Psi_j - Psi_i) c_ij F_ij r_ij`` into ``acc`` (m s-2), with ``c_ij`` the
-    per-pair ``1/rho_ij`` of ``pair_coef`` in the source and, in ``acc``, the corrector's
-    coefficients ``acc_coef`` (``pair_coef`` capped at ``1/rho_i`` across large density
-    ratios; see ``BalancedScheme.acceleration_pairs``). Then ``p = Psi`` cancels the force to
-    round-off whatever the densities, where a force added in ``sph_forces`` is balanced only up to
-    the mismatch of the divergence and gradient operators. Do not add the same force in
-    ``sph_forces`` too."""
+    The core applies each one the way it applies the pressure (Basilisk's ``iforce.h``
+    does the same for interfacial potentials): with ``phi_ij`` the pair's mean of
+    ``phi``, the pressure equation gets the source ``2 sum_j V_j F_ij c_ij phi_ij (c_i -
+    c_j)`` and the corrector the acceleration ``B_i sum_j V_j phi_ij (c_j - c_i) c'_ij
+    F_ij r_ij``, with the projection's own per-pair coefficients ``c_ij`` (``1/rho_ij``)
+    and ``c'_ij`` (the corrector's). A pressure with ``p_i - p_j = phi_ij (c_i - c_j)`` on
+    every pair (``p = phi c`` for ``phi`` uniform; ``p = a c + b c^2 / 2`` for ``phi = a +
+    b c`` with the arithmetic mean) then cancels the force to round-off whatever the
+    densities, where a force added in ``sph_forces`` is balanced only up to the mismatch of
+    the pressure equation's Laplacian and the corrector's gradient.
+
+    ``mean``: ``"defined"`` (default: the mean of the two values, or the one that is not
+    zero when the other is: zero means "no value here", Basilisk's rule) or
+    ``"arithmetic"``. Surface tension is ``(gamma kappa, C)``; a Boussinesq buoyancy
+    ``-rho beta (T - T0) g`` is ``(-rho beta (T - T0), g . x, "arithmetic")``; a plain
+    potential force ``-grad Psi`` is ``(-1, Psi)``. Do not add the same force in
+    ``sph_forces`` too. Schemes with ``balanced_forces = False`` never call this hook."""
 
 
 @hookspec
 def sph_after_step(state, nbrs):
-    """Called after positions and velocities are updated (e.g. boundary bookkeeping)."""
+    """Called after positions and velocities are updated, with ``state.dt`` the step just
+    taken (update a transported field here, e.g. ``T += dt dT/dt``)."""
+
+
+@hookspec
+def sph_reordered(state, perm):
+    """The fluid particles were re-sorted (every ``resort_every`` steps, and when a
+    rollback or a restart rearranges them): slot ``i`` of every field now holds what slot
+    ``perm[i]`` held (the core permutes the fields). Carry over whatever the plugin keeps
+    in particle order outside its fields (an :class:`~sphframe.operators.EllipticSolver`:
+    ``reordered(perm)``)."""
 
 
 # ---- output ---------------------------------------------------------------------------
@@ -109,7 +176,7 @@ def sph_after_step(state, nbrs):
 def sph_diagnostics(state, nbrs):
     """Return ``{name: float}`` (or ``{name: (value, units, long name)}``) scalar
     diagnostics recorded at each output, at the positions of the record (``nbrs`` is their
-    neighbour list).
+    neighbour list, with the core quantities the scene requested).
 
     Energy budget: a plugin that owns an energy reports it as ``<term>_energy`` (J m-1,
     e.g. ``gravitational_energy``, ``surface_energy``) and the energy its force has taken

@@ -122,6 +122,18 @@ def order_plugins(plugins: list) -> list:
     return ordered
 
 
+def call_each(pm: pluggy.PluginManager, hook_name: str, **kwargs) -> list:
+    """``[(plugin name, result), ...]`` of every implementation of ``hook_name``, in the
+    order pluggy calls them (None results included): for hooks whose answers are checked
+    against each other with the plugin named (sides claimed, boundary conditions)."""
+    caller = getattr(pm.hook, hook_name)
+    out = []
+    for impl in reversed(caller.get_hookimpls()):
+        args = {a: kwargs[a] for a in impl.argnames}
+        out.append((impl.plugin_name, impl.function(**args)))
+    return out
+
+
 def build_manager(plugins: list, core=None) -> pluggy.PluginManager:
     """A fresh manager with the core default plugin and the given plugins.
 

@@ -93,12 +93,8 @@ class Runner:
             raise
         except SolveFailed as exc:
             st = self.state
-            if exc.name == "potential":
-                cause = ("the electric potential equation lost conditioning (particles "
-                         "clustered at an electrode or a huge conductivity ratio)")
-            else:
-                cause = (f"the {exc.name} equation lost conditioning (particles clustered "
-                         f"or a huge density ratio)")
+            why = getattr(exc, "hint", "") or "particles clustered or a huge density ratio"
+            cause = f"the {exc.name} equation lost conditioning ({why})"
             err = SimulationDiverged(f"{exc.name} solve", st.step + 1, st.t + st.dt, str(exc),
                                      cause=cause,
                                      suggestion="reduce dt (cfl or dt_max) or refine dx")
@@ -121,22 +117,24 @@ class Runner:
         for n, a in self._good.items():
             a[:] = st.arrays[n][:nf]
         self._good_ids[:] = st.ids
-        self._good_scalars = (st.t, st.step, st.dt, st.dt_reason)
+        self._good_scalars = (st.t, st.step, st.dt, st.dt_reason, st.dt_hint)
 
     def _restore_good(self):
         st = self.state
         nf = st.n_fluid
+        before = st.ids.copy()
         for n, a in self._good.items():
             st.arrays[n][:nf] = a
         st.ids[:] = self._good_ids
-        st.t, st.step, st.dt, st.dt_reason = self._good_scalars
+        self.model.moved(before)
+        st.t, st.step, st.dt, st.dt_reason, st.dt_hint = self._good_scalars
         self.scheme.invalidate()
 
     # ---- restart ----------------------------------------------------------------------
     def restart(self, path) -> None:
         """Continue from the last record of the history file ``path`` (see
         :meth:`sphframe.integrator.Simulation.restart`)."""
-        from .history import RENAME, HistoryError, open_history
+        from .history import HistoryError, open_history
 
         ds = open_history(path)
         try:
@@ -153,8 +151,9 @@ class Runner:
                 raise HistoryError(f"{path!r} was written by the scheme {written!r}; this "
                                    f"simulation runs {self.scheme.name!r}: restart with "
                                    f"scheme={written!r}")
-            last = {name: ds[RENAME.get(name, name)].isel(time=-1).values
-                    for name in self.sim.saved_fields() if RENAME.get(name, name) in ds}
+            stored = {name: st.specs[name].stored_as for name in self.sim.saved_fields()}
+            last = {name: ds[var].isel(time=-1).values for name, var in stored.items()
+                    if var in ds}
             t, step = float(ds["time"].values[-1]), int(ds["step"].values[-1])
             dt = float(ds["dt"].values[-1])
         except (KeyError, ValueError, IndexError) as exc:
@@ -169,7 +168,9 @@ class Runner:
                 raise HistoryError(f"{path!r}: the last record's {name} is not finite")
         # put every field (the unsaved ones too: phase, density, material properties) in
         # particle-id order, the order of the history, before taking the saved values
+        before = st.ids.copy()
         st.reorder_fluid(np.argsort(st.ids))
+        self.model.moved(before)
         for name, values in last.items():
             st.arrays[name][:nf] = values
         st.t, st.step, st.dt = t, step, dt

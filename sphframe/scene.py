@@ -13,6 +13,8 @@ from .geometry import SIDES, Box, Shape, lattice_counts
 from .kernel import H_FACTOR
 
 MIN_PARTICLES_ACROSS = 8
+#: what a boundary plugin claims a side as (hook ``sph_sides``)
+SIDE_KINDS = ("wall", "periodic")
 
 
 def check_number(owner: str, name: str, value, *, lo=None, hi=None, lo_open=False,
@@ -202,6 +204,7 @@ class Scene:
         self._check_sides()
         pm = registry.build_manager(self.plugins)
         pm.hook.sph_validate(scene=self)
+        self._check_boundary_conditions(pm)
 
     @property
     def h(self) -> float:
@@ -246,21 +249,74 @@ class Scene:
 
     def _check_sides(self):
         owner: dict[str, str] = {}
-        for p in self.plugins:
-            sides = getattr(p, "sides", None)
-            if sides is None:
-                continue
-            for s in sides():
+        kinds: dict[str, str] = {}
+        # plugin by plugin (each through a manager of its own): a plugin given twice is a
+        # side claimed twice before it is a name used twice
+        claims = [(registry.plugin_name(p),
+                   registry.build_manager([p]).hook.sph_sides(scene=self))
+                  for p in self.plugins]
+        for name, answers in claims:
+            claimed = {k: v for a in answers for k, v in (a or {}).items()}
+            for s, kind in (claimed or {}).items():
+                if s not in SIDES:
+                    raise ValueError(f"{name}: claims side {s!r}; sides are {list(SIDES)}")
+                if kind not in SIDE_KINDS:
+                    raise ValueError(f"{name}: side '{s}' claimed as {kind!r}; a side is one "
+                                     f"of {list(SIDE_KINDS)}")
                 if s in owner:
                     raise ValueError(f"Scene: side '{s}' has two boundary conditions: "
-                                     f"{owner[s]} and {registry.plugin_name(p)}")
-                owner[s] = registry.plugin_name(p)
+                                     f"{owner[s]} and {name}")
+                owner[s] = name
+                kinds[s] = kind
         #: side -> name of the boundary plugin that claims it
         self.side_owner = owner
+        #: side -> "wall" or "periodic"
+        self.side_kinds = kinds
         missing = [s for s in SIDES if s not in owner]
         if missing:
             raise ValueError(f"Scene: no boundary condition on side(s) {missing}; add "
                              f"Walls(...) for them or Periodic('x'/'y')")
+
+    def _check_boundary_conditions(self, pm):
+        """The fields' wall conditions: on wall sides only, each (field, side) stated once;
+        kept as ``self.field_conditions`` (field -> {side: condition}) for the build."""
+        from .boundary import CONDITIONS
+
+        stated: dict[str, dict] = {}
+        by: dict[tuple, str] = {}
+        for name, conds in registry.call_each(pm, "sph_boundary_conditions", scene=self):
+            if not conds:
+                continue
+            if not isinstance(conds, dict):
+                raise ValueError(f"{name}: sph_boundary_conditions must return "
+                                 f"{{field: {{side: condition}}}}, got {conds!r}")
+            for fname, sides in conds.items():
+                for s, cond in (sides or {}).items():
+                    if s not in SIDES:
+                        raise ValueError(f"{name}: boundary condition of '{fname}' on side "
+                                         f"{s!r}; sides are {list(SIDES)}")
+                    kind = self.side_kinds.get(s)
+                    if kind == "periodic":
+                        raise ValueError(f"{name}: boundary condition of '{fname}' given on "
+                                         f"side '{s}', which is periodic; a boundary value "
+                                         f"needs a wall there")
+                    if kind != "wall":
+                        raise ValueError(f"{name}: boundary condition of '{fname}' given on "
+                                         f"side '{s}', which has no wall (its boundary is "
+                                         f"{self.side_owner.get(s)!r})")
+                    if not isinstance(cond, CONDITIONS):
+                        raise ValueError(f"{name}: the condition of '{fname}' on side '{s}' "
+                                         f"must be Dirichlet, Neumann or Slip from "
+                                         f"sphframe.boundary, got {cond!r}")
+                    if (fname, s) in by:
+                        raise ValueError(f"Scene: field '{fname}' has two conditions on side "
+                                         f"'{s}': from {by[(fname, s)]} and {name}")
+                    by[(fname, s)] = name
+                    stated.setdefault(fname, {})[s] = cond
+        #: field -> {side: condition} as the plugins stated them
+        self.field_conditions = stated
+        #: field -> the plugin that states its conditions
+        self.condition_owner = {f: by[(f, next(iter(c)))] for f, c in stated.items()}
 
     def plugin(self, name: str):
         """The scene's plugin instance called ``name`` (None when absent)."""

@@ -8,10 +8,12 @@ import numpy as np
 
 
 def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None):
-    """Return ``(dt, reason)``.
+    """Return ``(dt, reason, hint)``.
 
     ``cfl h / |v|max`` (paper: C = 0.25), a force limit ``0.25 sqrt(h / |a|max)`` from the
-    current accelerations, each plugin's ``(dt, reason)`` and the scene's ``dt_max``.
+    current accelerations, each plugin's ``(dt, reason)`` or ``(dt, reason, hint)`` and the
+    scene's ``dt_max``; ``hint`` is what the limiting plugin says to change when its limit
+    collapses ("" for the core's own limits: the guards know those).
     """
     h = state.h
     nf = state.n_fluid
@@ -19,19 +21,19 @@ def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None):
     v = state.v[:nf]
     vmax = math.sqrt(float((v * v).sum(axis=1).max())) if nf else 0.0
     if vmax > 0.0:
-        cands.append((cfl * h / vmax, f"CFL ({cfl:g} h/|v|max)"))
+        cands.append((cfl * h / vmax, f"CFL ({cfl:g} h/|v|max)", ""))
     if acc is not None and nf:
         amax = math.sqrt(float((acc * acc).sum(axis=1).max()))
         if amax > 0.0 and np.isfinite(amax):
-            cands.append((0.25 * math.sqrt(h / amax), "force (0.25 sqrt(h/|a|max))"))
+            cands.append((0.25 * math.sqrt(h / amax), "force (0.25 sqrt(h/|a|max))", ""))
     for lim in plugin_limits:
         if lim is None:
             continue
-        dt, reason = lim
+        dt, reason, *hint = lim
         if dt is not None and dt > 0.0:
-            cands.append((float(dt), str(reason)))
+            cands.append((float(dt), str(reason), str(hint[0]) if hint else ""))
     if dt_max is not None:
-        cands.append((float(dt_max), "dt_max"))
+        cands.append((float(dt_max), "dt_max", ""))
     if not cands:
         raise ValueError("no time-step limit applies (fluid at rest with no forces): give the "
                          "scene dt_max or an initial velocity")

@@ -15,7 +15,10 @@ Contract:
 * ``step(t_stop)``: advance one step; ``t_stop`` (s, or None) is the next output time,
   which the step reaches in equal steps rather than with a sliver.
 * ``invalidate()``: the state was replaced (rollback, restart): drop what was derived from
-  the old one (solver hierarchies, geometry).
+  the old one (solver hierarchies, geometry; the runner tells the plugins how the particles
+  moved, ``sph_reordered``).
+* ``requires``: the core quantities the scheme reads (``state.quantity``), computed for it
+  at every geometry.
 * ``diagnostics()``: the scheme's own scalars at an output (solver statistics).
 """
 
@@ -26,6 +29,7 @@ import time
 
 import numpy as np
 
+from .. import operators as op
 from ..geometry import SIDE_AXIS
 from ..timestep import choose_dt
 
@@ -45,12 +49,14 @@ class Scheme:
     name = ""
     #: one line for ``sphframe list``
     description = ""
-    #: whether the step calls ``sph_balanced_forces`` (plugins with a balanced form fall
-    #: back to ``sph_forces`` when it does not)
+    #: whether the step calls ``sph_interfacial_potentials`` (plugins with a balanced form
+    #: fall back to ``sph_forces`` when it does not)
     balanced_forces = True
     #: whether force densities enter as ``f / rho_i`` with the particle's own density
     #: (plugins that offer another density scaling then use this one)
     own_density_forces = False
+    #: core quantities the step reads (:data:`sphframe.state.QUANTITIES`)
+    requires = ("correction_fluid",)
 
     def __init__(self):
         self.model = None
@@ -66,6 +72,10 @@ class Scheme:
         self.scene = model.scene
         self.hook = model.hook
         self.timers = model.timers
+        nf, dim = self.state.n_fluid, self.state.dim
+        self._pot_buf = None
+        self._pot_src = np.zeros(nf)
+        self._pot_acc = np.zeros((nf, dim))
 
     def prime(self) -> None:
         m = self.model
@@ -101,7 +111,7 @@ class Scheme:
         m = self.model
         st = self.state
         if st.step > 0 and st.step % m.resort_every == 0:
-            perm = m.sort()
+            perm = m.sort()                 # the plugins hear of it (sph_reordered)
             for s in self.solvers:
                 s.permute(perm)
             m.fresh = False
@@ -129,10 +139,11 @@ class Scheme:
         st = self.state
         sc = self.scene
         if sc.dt_fixed is not None:
-            dt, reason = sc.dt_fixed, "dt_fixed"
+            dt, reason, hint = sc.dt_fixed, "dt_fixed", ""
         else:
-            dt, reason = choose_dt(st, sc.cfl, self.hook.sph_dt_limit(state=st), sc.dt_max,
-                                   acc)
+            dt, reason, hint = choose_dt(st, sc.cfl, self.hook.sph_dt_limit(state=st),
+                                         sc.dt_max, acc)
+        st.dt_hint = hint
         if not (dt > 0.0 and math.isfinite(dt)):
             from ..guards import SimulationDiverged
 
@@ -149,6 +160,34 @@ class Scheme:
                 if n_left == 1:
                     reason = "output time"
         return dt, reason, dt_natural
+
+    def interfacial_forces(self, nb, coef, acc_coef, source, acc):
+        """The plugins' interfacial potentials (``sph_interfacial_potentials``) at the
+        positions of ``nb``, applied with the projection's own operators: each ``(phi, c)``
+        adds ``L c`` (the pressure equation's pair form, per-pair coefficients
+        ``phi_ij coef_ij``) into ``source`` and the corrected gradient of ``c`` (weights
+        ``phi_ij acc_coef_ij``) into ``acc``, so that a pressure with ``p_i - p_j =
+        phi_ij (c_i - c_j)`` cancels it exactly."""
+        st = self.state
+        found = self.hook.sph_interfacial_potentials(state=st, nbrs=nb)
+        if not found:
+            return
+        npair = nb.n_pairs
+        if self._pot_buf is None or self._pot_buf.shape[1] < npair:
+            self._pot_buf = np.empty((3, int(npair * 1.2) + 16))
+        phi_ij, w_src, w_acc = self._pot_buf[:, :npair]
+        nf = st.n_fluid
+        for items in found:
+            for phi, c, *mean in items:
+                op.pair_mean(st, nb, phi, phi_ij, mean=mean[0] if mean else "defined")
+                np.multiply(phi_ij, coef, out=w_src)
+                src = op.laplacian(st, nb, c, self._pot_src, coef=w_src, norm="pair")
+                source[:nf] += src
+                if acc_coef is coef:
+                    w = w_src
+                else:
+                    w = np.multiply(phi_ij, acc_coef, out=w_acc)
+                acc += op.gradient(st, nb, c, self._pot_acc, weights=w)
 
     def gauge(self, p):
         """The constant to subtract from a pure-Neumann pressure: the mean over the
