@@ -1,167 +1,295 @@
-"""SPH operators of the paper (eq. 7-9, 13) as numba kernels over CSR neighbour lists.
+"""The public SPH operators a plugin calls on whole arrays (paper eq. 7-9, 13).
 
-Conventions: ``r_ij = x_i - x_j``, ``grad_i W_ij = F_ij r_ij`` with ``F = (dW/dr)/r < 0``,
-particle volume ``V_j = 1/psi_j``. Only the fluid particles ``i < n_query`` are rows.
+Every function takes the particle ``state`` and the neighbour lists ``nbrs`` it is handed
+by a hook, reads the declared data it needs (volumes, the core quantities its plugin
+requested, a field's boundary condition) and runs one numba pair loop
+(:mod:`sphframe.pairs`) over every fluid particle. Shapes: a scalar field is ``(n,)``
+(fluid particles first, then boundary particles), a vector field ``(n, dim)``; results
+have one row per fluid particle (``n_fluid``); ``dim`` is ``state.dim`` (2 today). Pass
+``out`` (a reused buffer, at least ``n_fluid`` rows) in a hook that runs every step;
+without it a new array is returned.
 
-* Corrected gradient (eq. 7): ``grad f_i = B_i sum_j V_j (f_j - f_i) F_ij r_ij`` with
-  ``B_i = (-sum_j V_j F_ij r_ij (x) r_ij)^-1``, exact for linear ``f``.
-* Scalar Laplacian (eq. 9): ``lap f_i = 8 sum_j V_j (f_i - f_j) F_ij / (2 + tr a_i)`` where
-  ``a_i = B_i^-1``; on a full lattice ``tr a = 2`` and it reduces to the classic
-  ``2 sum_j V_j (f_i - f_j) F_ij``. The trace partly corrects the second moment of
-  irregular or truncated supports (it halves that error). On a regular lattice it carries
-  a 0.5 % bias (the lattice moment sum is 1.98, not 2); on a jittered lattice its error is
-  set by jitter / h and does not vanish under refinement at fixed jitter (measured in the
-  tests). Particle shifting keeps the distribution close to regular.
+* :func:`gradient`: corrected gradient (eq. 7), ``B_i sum_j V_j (f_j - f_i) F_ij r_ij``,
+  exact for linear fields, over fluid neighbours (``over="fluid"``, needs the core
+  quantity ``correction_fluid``) or all neighbours with the boundary particles' stored
+  values (``over="all"``, needs ``correction_all``); an optional per-pair weight.
+* :func:`divergence`: the trace of the gradient of a vector field.
+* :func:`laplacian`: ``div(c grad f)`` in pair form, ``g_i sum_j V_j c_ij F_ij (f_i -
+  f_j)``, with a per-pair coefficient ``c_ij`` (:func:`pair_mean`: the harmonic mean
+  across interfaces) and the field's boundary condition; the row factor ``g_i`` is
+  ``4 / tr a_i`` (``norm="trace"``, needs ``moment_trace``: exact for ``|x|^2`` on any
+  neighbourhood), eq. 9's ``8 / (2 + tr a_i)`` (``"eq9"``) or the pressure equation's 2
+  (``"pair"``).
+* :func:`pair_mean`: per-pair means of a per-particle value (harmonic, arithmetic, path
+  averages across an interface placed by :func:`interface_distance`).
+* :func:`shepard`: kernel interpolation ``sum_j W_ij f_j / sum_j W_ij`` (eq. 13).
+* :class:`EllipticSolver`: ``div(c grad phi) = s`` assembled like the pressure equation
+  (symmetric M-matrix) and solved by AMG-preconditioned CG, warm-started, its hierarchy
+  reused across steps and carried across particle re-sorts (``reordered``).
+
+On a full lattice ``tr a = 2`` in the continuum, 1.98 for ``h = 1.6 dx``; eq. 9's factor
+partly corrects the second moment of irregular or truncated supports (it halves that
+error) and carries a 0.5 % bias on a regular lattice, where ``4 / tr a`` has none; on a
+jittered lattice the error of both is set by jitter / h and does not vanish under
+refinement at fixed jitter (measured in the tests). Particle shifting keeps the
+distribution close to regular.
 """
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
 
+from . import pairs
+from .pairs import (
+    NONE,
+    NONE_2D,
+    NONE_3D,
+    NONE_KIND,
+    number_density,  # noqa: F401  (re-exported: the core's and tests')
+)
+from .pairs import correction as _correction
 
-@nb.njit(parallel=True, cache=True)
-def number_density(offsets, j, w, w0, psi):
-    """``psi_i = W(0) + sum_j W_ij`` for the query particles."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        s = w0
-        for k in range(offsets[i], offsets[i + 1]):
-            s += w[k]
-        psi[i] = s
+__all__ = ["gradient", "divergence", "laplacian", "pair_mean", "shepard",
+           "interface_distance", "EllipticSolver", "correction_tensors", "number_density",
+           "MEANS", "NORMS"]
+
+#: the pair means of :func:`pair_mean`
+MEANS = {"harmonic": pairs.HARMONIC, "arithmetic": pairs.ARITHMETIC, "path": pairs.PATH,
+         "path_inverse": pairs.PATH_INVERSE, "defined": pairs.DEFINED}
+#: the row factors of :func:`laplacian`
+NORMS = {"pair": pairs.NORM_PAIR, "trace": pairs.NORM_TRACE, "eq9": pairs.NORM_EQ9}
+_OVER = {"fluid": "correction_fluid", "all": "correction_all"}
 
 
-@nb.njit(cache=True, inline="always")
-def _inv2(a, b, c, d):
-    det = a * d - b * c
-    if abs(det) < 1e-12:
-        # degenerate neighbourhood (isolated particle): fall back to no correction
-        return 1.0, 0.0, 0.0, 1.0
-    inv = 1.0 / det
-    return d * inv, -b * inv, -c * inv, a * inv
-
-
-@nb.njit(parallel=True, cache=True)
 def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all):
-    """Inverse correction tensors over all neighbours and over fluid neighbours only.
+    """All three correction quantities at once (``B`` over all and over fluid neighbours,
+    ``tr a``): the low-level kernel :func:`sphframe.pairs.correction` with everything
+    asked for."""
+    _correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, True, True, True)
 
-    ``tr_all`` receives ``tr a_i`` (trace of the uncorrected moment matrix).
+
+def _rows(state, out, shape):
+    nf = state.n_fluid
+    if out is None:
+        return np.empty((nf, *shape))
+    if out.shape[0] < nf or out.shape[1:] != tuple(shape):
+        raise ValueError(f"operators: out must have at least {nf} rows of shape {shape}, "
+                         f"got {out.shape}")
+    return out[:nf]
+
+
+def _components(a):
+    """``a`` as (n, m) (a view: scalars are one component)."""
+    return a.reshape(a.shape[0], 1) if a.ndim == 1 else a.reshape(a.shape[0], -1)
+
+
+def _quantity(state, name, who):
+    try:
+        return state.quantity(name)
+    except KeyError:
+        raise KeyError(f"{who} needs the core quantity '{name}': add it to the requires "
+                       f"of the plugin that calls it") from None
+
+
+def _pair_array(a, nbrs, who):
+    if a is None:
+        return NONE
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 1 or a.shape[0] < nbrs.n_pairs:
+        raise ValueError(f"{who}: a per-pair array needs {nbrs.n_pairs} entries (one per "
+                         f"neighbour pair), got shape {a.shape}")
+    return a[: nbrs.n_pairs]
+
+
+def gradient(state, nbrs, phi, out=None, *, over="fluid", weights=None, sign=1.0):
+    """Corrected gradient (eq. 7) of ``phi`` at the fluid particles.
+
+    ``phi`` (n,) gives ``(n_fluid, dim)``; ``phi`` (n, m) gives ``(n_fluid, m, dim)``
+    (``out[i, a, b] = d phi_a / d x_b``). ``over="fluid"``: fluid neighbours only, with the
+    core quantity ``correction_fluid``; ``"all"``: every neighbour with the boundary
+    particles' stored values, with ``correction_all``. ``weights``: a per-pair factor
+    inside the sum; ``sign``: a factor on the result (``-1`` for a force ``-grad``)."""
+    if over not in _OVER:
+        raise ValueError(f"gradient: over must be 'fluid' or 'all', got {over!r}")
+    binv = _quantity(state, _OVER[over], f"gradient(over={over!r})")
+    u = _components(phi)
+    dim = state.dim
+    shape = (dim,) if phi.ndim == 1 else (*phi.shape[1:], dim)
+    res = _rows(state, out, shape)
+    limit = state.n_fluid if over == "fluid" else state.n
+    pairs.gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, binv, u, limit,
+                   _pair_array(weights, nbrs, "gradient"), float(sign),
+                   res.reshape(res.shape[0], u.shape[1], dim))
+    return res
+
+
+def divergence(state, nbrs, u, out=None, *, over="all", work=None):
+    """Corrected divergence of a vector field ``u`` (n, dim): the trace of its
+    :func:`gradient` (``work``: an optional (n_fluid, dim, dim) buffer)."""
+    g = gradient(state, nbrs, u, work, over=over)
+    res = _rows(state, out, ())
+    np.trace(g, axis1=1, axis2=2, out=res)
+    return res
+
+
+def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", divide=None,
+              floor=0.5, consistent=False, work=None):
+    """``div(c grad phi)`` at the fluid particles in pair form (see the module docstring).
+
+    ``coef``: per-pair ``c_ij`` (:func:`pair_mean`; None: 1). ``bc``: the field's
+    boundary condition (``state.boundary(name)``; None: every wall pair drops out, zero
+    flux). ``norm``: ``"trace"`` (``4 / tr a_i``, needs ``moment_trace``), ``"eq9"``
+    (needs ``moment_trace``) or ``"pair"`` (2). ``divide``: per-particle values the result
+    is divided by (e.g. ``rho`` or ``rho c_p``). ``floor``: the least distance to a wall
+    plane in the mirror, in units of ``dx`` (1/2 keeps an explicit diffusion's stiffness
+    bounded next to a wall; an elliptic problem can take less). ``consistent``: each
+    pair's difference loses its linear part (``r_ij . grad phi_i``, the corrected gradient
+    over fluid neighbours: needs ``correction_fluid``; ``work``: an optional buffer of the
+    gradient's shape), which makes the operator exact for linear fields on any particle
+    distribution, where the pair sum errs by the distribution's first moment times the
+    gradient (a field with a mean gradient on particles that the flow has deformed: a
+    spurious source); not exactly conservative then. ``phi`` (n,) gives ``(n_fluid,)``,
+    ``phi`` (n, m) gives ``(n_fluid, m)``."""
+    if norm not in NORMS:
+        raise ValueError(f"laplacian: norm must be one of {list(NORMS)}, got {norm!r}")
+    tr_a = NONE if norm == "pair" else _quantity(state, "moment_trace",
+                                                 f"laplacian(norm={norm!r})")
+    u = _components(phi)
+    res = _rows(state, out, phi.shape[1:])
+    kind, value, normal, offset = _bc_arrays(bc)
+    div = NONE if divide is None else np.asarray(divide, dtype=float)
+    grad = NONE_3D
+    if consistent:
+        g = gradient(state, nbrs, phi, work)
+        grad = g.reshape(g.shape[0], u.shape[1], state.dim)
+    pairs.laplacian(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state.x,
+                    _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
+                    normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
+                    res.reshape(res.shape[0], u.shape[1]))
+    return res
+
+
+def _bc_arrays(bc):
+    if bc is None:
+        return NONE_KIND, NONE_2D, NONE_2D, NONE
+    return bc.kind, bc.value, bc.normal, bc.offset
+
+
+def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, smooth=None):
+    """Per-pair mean of the per-particle ``values`` (n,): ``"harmonic"``
+    ``2 a_i a_j / (a_i + a_j)`` (the series conductance of two equal halves: flux
+    continuity across an interface midway), ``"arithmetic"``, ``"path"`` (the series mean
+    with the interface placed by ``distance``, from :func:`interface_distance`: exact for a
+    planar interface), ``"path_inverse"`` (``1 / (s a_i + (1 - s) a_j)``, the inverse of
+    the path average: the projection's ``1/rho_ij``; ``smooth``: a smoothed ``a`` whose
+    crossing of the pair's mean places the interface where a distance is missing) or
+    ``"defined"`` (the mean, or the one value that is not zero). Boundary pairs get
+    ``a_i``. Returns ``(n_pairs,)`` (``out``: a buffer of at least that many entries)."""
+    if mean not in MEANS:
+        raise ValueError(f"pair_mean: mean must be one of {list(MEANS)}, got {mean!r}")
+    if mean in ("path", "path_inverse") and distance is None:
+        raise ValueError(f"pair_mean: mean={mean!r} needs distance (interface_distance)")
+    if out is None:
+        out = np.empty(nbrs.n_pairs)
+    elif out.shape[0] < nbrs.n_pairs:
+        raise ValueError(f"pair_mean: out needs {nbrs.n_pairs} entries, got {out.shape[0]}")
+    res = out[: nbrs.n_pairs]
+    dist = NONE if distance is None else distance
+    sm = NONE if smooth is None else smooth
+    pairs.pair_mean(nbrs.offsets, nbrs.j, np.asarray(values), state.n_fluid, MEANS[mean],
+                    dist, sm, res)
+    return res
+
+
+def interface_distance(state, nbrs, labels, out=None, *, r_close=1.5):
+    """Distance of each fluid particle to the interface between particles of different
+    ``labels`` (n,) (``inf`` away from it), from the midpoints of pairs closer than
+    ``r_close dx`` (see :func:`sphframe.pairs.interface_distance`)."""
+    res = _rows(state, out, ())
+    pairs.interface_distance(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, labels, state.n_fluid,
+                             r_close * state.dx, res)
+    return res
+
+
+def shepard(state, nbrs, phi, out=None, *, over="fluid", weights=None):
+    """Kernel interpolation ``sum_j W_ij a_j phi_j / sum_j W_ij a_j`` of ``phi`` (n,) over
+    each fluid particle and its fluid neighbours (``over="fluid"``) or all neighbours,
+    with optional per-particle weights ``a`` (n,); 0 where the weights vanish."""
+    from .kernel import w0
+
+    if over not in _OVER:
+        raise ValueError(f"shepard: over must be 'fluid' or 'all', got {over!r}")
+    res = _rows(state, out, ())
+    limit = state.n_fluid if over == "fluid" else state.n
+    pairs.shepard(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), phi, limit,
+                  NONE if weights is None else weights, res)
+    return res
+
+
+class EllipticSolver:
+    """``div(c grad phi) = s`` on the fluid particles, with a field's wall conditions.
+
+    Assembled like the pressure equation (:func:`sphframe.poisson.assemble`: row ``i`` of
+    ``-V L`` with ``L`` the pair-form operator of :func:`laplacian` with ``norm="pair"``,
+    an exactly symmetric M-matrix; Dirichlet walls by the mirror, their values and Neumann
+    fluxes in the right-hand side) and solved by CG preconditioned with classical AMG
+    (:class:`sphframe.poisson.AMGSolver`): warm-started from ``x0``, the hierarchy reused
+    while it serves and refreshed as the matrix drifts. When the particles are re-sorted
+    call :meth:`reordered` from the plugin's ``sph_reordered`` hook: the coarsening is then
+    carried over to the new numbering instead of being rebuilt.
+
+    ``name`` names the equation in messages; ``hint``: the likely cause a run guard prints
+    when the solve fails; ``floor``: the mirror's least wall distance in units of ``dx``.
+    Without a Dirichlet wall the problem is pure Neumann: the source is projected onto the
+    operator's range and the solution has zero volume-weighted mean.
     """
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        axx = 0.0
-        axy = 0.0
-        ayy = 0.0
-        fxx = 0.0
-        fxy = 0.0
-        fyy = 0.0
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            c = -vol[jj] * f[k]
-            xx = c * rx[k] * rx[k]
-            xy = c * rx[k] * ry[k]
-            yy = c * ry[k] * ry[k]
-            axx += xx
-            axy += xy
-            ayy += yy
-            if jj < n_fluid:
-                fxx += xx
-                fxy += xy
-                fyy += yy
-        tr_all[i] = axx + ayy
-        b00, b01, b10, b11 = _inv2(axx, axy, axy, ayy)
-        b_all[i, 0, 0] = b00
-        b_all[i, 0, 1] = b01
-        b_all[i, 1, 0] = b10
-        b_all[i, 1, 1] = b11
-        b00, b01, b10, b11 = _inv2(fxx, fxy, fxy, fyy)
-        b_fluid[i, 0, 0] = b00
-        b_fluid[i, 0, 1] = b01
-        b_fluid[i, 1, 0] = b10
-        b_fluid[i, 1, 1] = b11
 
+    def __init__(self, name, *, rtol=1e-8, maxiter=1000, hint="", floor=0.5):
+        from .poisson import AMGSolver
 
-@nb.njit(parallel=True, cache=True)
-def gradient(offsets, j, rx, ry, f, vol, binv, phi, n_limit, out):
-    """Corrected gradient (eq. 7) of a scalar; neighbours ``j >= n_limit`` are skipped.
+        self.name = name
+        self.floor = float(floor)
+        self.amg = AMGSolver(name, rtol=rtol, maxiter=maxiter, hint=hint)
 
-    Pass ``n_limit = n`` (all particles) with the all-neighbour tensor, or
-    ``n_limit = n_fluid`` with the fluid-only tensor.
-    """
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        gx = 0.0
-        gy = 0.0
-        pi = phi[i]
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj >= n_limit:
-                continue
-            c = vol[jj] * (phi[jj] - pi) * f[k]
-            gx += c * rx[k]
-            gy += c * ry[k]
-        out[i, 0] = binv[i, 0, 0] * gx + binv[i, 0, 1] * gy
-        out[i, 1] = binv[i, 1, 0] * gx + binv[i, 1, 1] * gy
+    @property
+    def stats(self) -> dict:
+        """Iterations, setups and timings of the solves (see ``AMGSolver``)."""
+        return self.amg.stats
 
+    def assemble(self, state, nbrs, coef, bc=None, source=None):
+        """``(matrix, rhs, pin)`` of the problem (see :meth:`solve`)."""
+        from .boundary import DIRICHLET
+        from .poisson import assemble
 
-@nb.njit(parallel=True, cache=True)
-def velocity_gradient(offsets, j, rx, ry, f, vol, binv, u, out):
-    """Corrected gradient of a vector field (eq. 7 per component):
-    ``out[i, m, l] = d u_m / d x_l`` at particle ``i``."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        gxx = 0.0
-        gxy = 0.0
-        gyx = 0.0
-        gyy = 0.0
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            c = vol[jj] * f[k]
-            du = c * (u[jj, 0] - u[i, 0])
-            dv = c * (u[jj, 1] - u[i, 1])
-            gxx += du * rx[k]
-            gxy += du * ry[k]
-            gyx += dv * rx[k]
-            gyy += dv * ry[k]
-        # (grad u)_{ml} = G_{mk} B_{kl}
-        out[i, 0, 0] = gxx * binv[i, 0, 0] + gxy * binv[i, 1, 0]
-        out[i, 0, 1] = gxx * binv[i, 0, 1] + gxy * binv[i, 1, 1]
-        out[i, 1, 0] = gyx * binv[i, 0, 0] + gyy * binv[i, 1, 0]
-        out[i, 1, 1] = gyx * binv[i, 0, 1] + gyy * binv[i, 1, 1]
+        nf = state.n_fluid
+        dirichlet = bc is not None and bool(np.any(bc.kind[nf:] == DIRICHLET))
+        pin = -1 if dirichlet else 0
+        a, rhs = assemble(nbrs, state.vol, None, nf, pin=pin,
+                          pair_coef=_pair_array(coef, nbrs, f"{self.name} solve"), bc=bc,
+                          floor=self.floor * state.dx, x=state.x)
+        if source is not None:
+            rhs -= state.vol[:nf] * np.asarray(source)[:nf]
+        return a, rhs, pin
 
+    def solve(self, state, nbrs, coef, *, bc=None, source=None, x0=None):
+        """The solution at the fluid particles (n_fluid,) of ``div(c grad phi) = source``
+        (``source`` (n,) or None: 0) with the per-pair coefficient ``coef`` and the field's
+        boundary condition ``bc``, from the guess ``x0`` (n_fluid,)."""
+        a, rhs, pin = self.assemble(state, nbrs, coef, bc, source)
+        nf = state.n_fluid
+        if pin >= 0:
+            guess = None if x0 is None else np.asarray(x0)[:nf] - np.asarray(x0)[pin]
+            phi = self.amg.solve(a, rhs, x0=guess, pin=pin)
+            vol = state.vol[:nf]
+            phi -= float((vol * phi).sum() / vol.sum())
+            return phi
+        return self.amg.solve(a, rhs, x0=None if x0 is None else np.asarray(x0)[:nf])
 
-def divergence(offsets, j, rx, ry, f, vol, binv, u, out):
-    """Corrected divergence of a vector field: the trace of :func:`velocity_gradient`."""
-    g = np.empty((offsets.shape[0] - 1, 2, 2))
-    velocity_gradient(offsets, j, rx, ry, f, vol, binv, u, g)
-    out[:] = g[:, 0, 0] + g[:, 1, 1]
-
-
-@nb.njit(parallel=True, cache=True)
-def laplacian(offsets, j, f, vol, tr_a, phi, out):
-    """Scalar Laplacian of eq. 9 over all neighbours."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        s = 0.0
-        pi = phi[i]
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            s += vol[jj] * (pi - phi[jj]) * f[k]
-        out[i] = 8.0 * s / (2.0 + tr_a[i])
-
-
-@nb.njit(parallel=True, cache=True)
-def shepard(offsets, j, w, w0, phi, n_limit, out):
-    """Kernel-smoothed field ``sum_j W_ij phi_j / sum_j W_ij`` (eq. 13 for the colour);
-    neighbours ``j >= n_limit`` are skipped (``n_limit = n_fluid``: fluid neighbours only,
-    ``n``: all)."""
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        num = w0 * phi[i]
-        den = w0
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj < n_limit:
-                num += w[k] * phi[jj]
-                den += w[k]
-        out[i] = num / den
+    def reordered(self, perm) -> None:
+        """The particles were re-sorted (``perm`` as in ``sph_reordered``): carry the
+        coarsening over to the new numbering; None drops the hierarchy (the next solve
+        sets one up)."""
+        if perm is None:
+            self.amg.invalidate()
+        else:
+            self.amg.permute(perm)

@@ -9,8 +9,9 @@ dielectric, ``beta = sigma``). For ``div(beta grad phi) = b`` on the fluid parti
 (harmonic mean; for ``beta = 1/rho`` this is ``2/(rho_i + rho_j)``). Row ``i`` is multiplied
 by ``-V_i`` so the matrix is exactly symmetric, with positive diagonal, non-positive
 off-diagonals and zero row sums (an M-matrix): CG with classical AMG applies.
-Boundary neighbours either drop out (homogeneous Neumann in flux form) or, flagged
-Dirichlet, move their known value to the right-hand side.
+Boundary neighbours either drop out (homogeneous Neumann in flux form) or enter by their
+field's condition (:mod:`sphframe.boundary`): a Dirichlet wall by the mirror through its
+plane with the wall value on the right-hand side, a Neumann wall by its known flux.
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
+from .boundary import DIRICHLET, NEUMANN
+from .pairs import HARMONIC, NONE, NONE_2D, NONE_KIND, pair_mean, wall_distances
+
 
 @nb.njit(cache=True)
 def _row_counts(offsets, j, n_fluid, counts):
@@ -32,110 +36,6 @@ def _row_counts(offsets, j, n_fluid, counts):
             if j[k] < n_fluid:
                 c += 1
         counts[i] = c
-
-
-@nb.njit(parallel=True, cache=True)
-def interface_distance(offsets, j, rx, ry, rho, n_fluid, r_close, dist):
-    """Distance from each fluid particle near a density interface to the interface
-    (``inf`` for particles with no neighbour of another density).
-
-    Interface points are the midpoints of close pairs (``|r_ij| < r_close``) of fluid
-    particles of different density, gathered over the particle's own pairs and its fluid
-    neighbours' pairs; the distance is to the nearest one. Every particle gets its own
-    distance to one common set of points, so the fractions that
-    :func:`interface_inverse_density` derives from it are consistent between pairs. On a
-    lattice cut by a plane between two rows every such midpoint lies on the plane and
-    the distance is exact; on a curved interface the points are about ``dx / 2`` apart
-    along it and the distance is off by at most about ``dx / 16``.
-    """
-    n = offsets.shape[0] - 1
-    rc2 = r_close * r_close
-    # 1: owns a close pair across the interface; 2: another density within the support
-    mark = np.zeros(n, dtype=np.int8)
-    for i in nb.prange(n):
-        ri = rho[i]
-        m = 0
-        for k in range(offsets[i], offsets[i + 1]):
-            ll = j[k]
-            if ll >= n_fluid or rho[ll] == ri:
-                continue
-            m = 2
-            if rx[k] * rx[k] + ry[k] * ry[k] < rc2:
-                m = 1
-                break
-        mark[i] = m
-    for i in nb.prange(n):
-        best = np.inf
-        if mark[i] == 0:
-            dist[i] = best
-            continue
-        ri = rho[i]
-        if mark[i] == 1:
-            # own close pairs: x_i - midpoint = r_il / 2
-            for k in range(offsets[i], offsets[i + 1]):
-                ll = j[k]
-                if ll >= n_fluid or rho[ll] == ri:
-                    continue
-                d2 = rx[k] * rx[k] + ry[k] * ry[k]
-                if d2 < rc2:
-                    best = min(best, 0.25 * d2)
-        # neighbours' close pairs: x_i - midpoint = r_ik + r_kl / 2
-        for k in range(offsets[i], offsets[i + 1]):
-            kk = j[k]
-            if kk >= n_fluid or mark[kk] != 1:
-                continue
-            rk = rho[kk]
-            for q in range(offsets[kk], offsets[kk + 1]):
-                ll = j[q]
-                if ll >= n_fluid or rho[ll] == rk:
-                    continue
-                d2 = rx[q] * rx[q] + ry[q] * ry[q]
-                if d2 >= rc2:
-                    continue
-                ex = rx[k] + 0.5 * rx[q]
-                ey = ry[k] + 0.5 * ry[q]
-                best = min(best, ex * ex + ey * ey)
-        dist[i] = np.sqrt(best)
-
-
-@nb.njit(parallel=True, cache=True)
-def interface_inverse_density(offsets, j, rho, rho_s, dist, n_fluid, out):
-    """Per-pair ``1/rho_ij`` for fluid pairs, with ``rho_ij`` the density averaged along the
-    segment ``i -> j``.
-
-    For a pair of one density this is ``1/rho``. Across a density interface the interface
-    sits at the fraction ``s = d_i / (d_i + d_j)`` of the segment from ``i``, with ``d`` the
-    particles' distances to the interface (:func:`interface_distance`), and
-    ``rho_ij = s rho_i + (1 - s) rho_j``: the exact path average for a planar interface.
-    Because every pair takes its fraction from the same interface, the pair differences
-    of a pressure whose slope jumps with the density (fluids at rest under gravity) are
-    those of one pressure field, which is then an exact discrete solution. It is symmetric
-    (``s_ji = 1 - s_ij``). Where a distance is missing (``inf``) the interface is placed
-    where the smoothed density ``rho_s`` crosses the mean of the two densities. Boundary
-    pairs get ``1/rho_i``.
-    """
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        ri = rho[i]
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj >= n_fluid:
-                out[k] = 1.0 / ri
-                continue
-            rj = rho[jj]
-            if rj == ri:
-                out[k] = 1.0 / ri
-                continue
-            sfrac = 0.5
-            dsum = dist[i] + dist[jj]
-            if np.isfinite(dsum) and dsum > 0.0:
-                sfrac = dist[i] / dsum
-            else:
-                d = rho_s[jj] - rho_s[i]
-                if d != 0.0:
-                    sfrac = (0.5 * (ri + rj) - rho_s[i]) / d
-                    sfrac = min(max(sfrac, 0.0), 1.0)
-            out[k] = 1.0 / (sfrac * ri + (1.0 - sfrac) * rj)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -153,24 +53,10 @@ def cap_heavy_pairs(offsets, j, rho, inv_rho_pair, ratio, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def harmonic_pair_coefficients(offsets, j, beta, n_fluid, out):
-    """Per-pair harmonic mean ``2 b_i b_j / (b_i + b_j)`` (boundary pairs: ``b_i``)."""
+def _fill(offsets, j, f, vol, x, cpair, n_fluid, kind, bvalue, normal, offset, floor, pin,
+          indptr, indices, data, rhs):
     n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        bi = beta[i]
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj >= n_fluid:
-                out[k] = bi
-            else:
-                bj = beta[jj]
-                out[k] = 2.0 * bi * bj / (bi + bj) if bi + bj != 0.0 else 0.0
-
-
-@nb.njit(parallel=True, cache=True)
-def _fill(offsets, j, f, vol, cpair, n_fluid, dirichlet, bvalue, pin, indptr, indices, data,
-          rhs):
-    n = offsets.shape[0] - 1
+    has_bc = kind.shape[0] > 0
     for i in nb.prange(n):
         pos = indptr[i]
         indices[pos] = i
@@ -186,34 +72,54 @@ def _fill(offsets, j, f, vol, cpair, n_fluid, dirichlet, bvalue, pin, indptr, in
                 data[q] = 0.0 if (i == pin or jj == pin) else c
                 q += 1
                 diag -= c
-            elif dirichlet[jj]:
-                c = 2.0 * vi * vol[jj] * cpair[k] * f[k]
+            elif has_bc and kind[jj] == DIRICHLET:
+                # the mirror through the wall plane (sphframe.boundary)
+                di, db = wall_distances(x, i, jj, normal, offset, floor)
+                c = 2.0 * vi * vol[jj] * (cpair[k] * (1.0 + db / di)) * f[k]
                 diag -= c
-                acc -= c * bvalue[jj]
+                acc -= c * bvalue[jj, 0]
+            elif has_bc and kind[jj] == NEUMANN:
+                di, db = wall_distances(x, i, jj, normal, offset, 0.0)
+                acc -= 2.0 * vi * vol[jj] * f[k] * (di + db) * bvalue[jj, 0]
         data[pos] = diag
         rhs[i] = acc
 
 
-def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair_coef=None):
-    """Matrix ``A = -V L`` over fluid rows and the Dirichlet contribution to the RHS.
+def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair_coef=None,
+             bc=None, floor=0.0, x=None):
+    """Matrix ``A = -V L`` over fluid rows and the boundary contribution to the RHS.
 
     ``beta`` is the per-particle coefficient (harmonic mean between particles); or pass
-    ``pair_coef``, one coefficient per neighbour pair (e.g. from
-    :func:`interface_inverse_density`), and ``beta=None``.
+    ``pair_coef``, one coefficient per neighbour pair (e.g. the path-averaged ``1/rho_ij``
+    of :func:`sphframe.pairs.pair_mean`), and ``beta=None``.
 
-    ``dirichlet``/``bvalue`` are per-particle arrays (only boundary entries are read);
-    omit them for a pure-Neumann problem. ``pin >= 0`` removes the constant null space of
-    a pure-Neumann problem: row and column ``pin`` keep only their diagonal (``phi_pin =
+    ``bc`` is the unknown's :class:`~sphframe.boundary.BoundaryCondition` (None: every wall
+    pair drops out, a pure-Neumann problem): a Dirichlet wall particle enters by the mirror
+    through its wall plane (``floor``, m: the least distance of a fluid particle to the
+    plane in it), its value moving to the right-hand side; a Neumann wall particle's known
+    flux goes to the right-hand side (``x``: the particle positions, needed with ``bc``).
+    Or, without a wall plane, ``dirichlet``/``bvalue`` (per-particle arrays; only boundary
+    entries are read) flag boundary particles that carry a known value of their own.
+    ``pin >= 0`` removes the constant null space of a
+    pure-Neumann problem: row and column ``pin`` keep only their diagonal (``phi_pin =
     0``), which leaves the solution of a compatible right-hand side unchanged up to that
     constant while the matrix stays symmetric positive definite.
     """
-    n_all = vol.shape[0]
     if pair_coef is None:
         pair_coef = np.empty(nbrs.n_pairs)
-        harmonic_pair_coefficients(nbrs.offsets, nbrs.j, beta, n_fluid, pair_coef)
-    if dirichlet is None:
-        dirichlet = np.zeros(n_all, dtype=np.bool_)
-        bvalue = np.zeros(n_all)
+        pair_mean(nbrs.offsets, nbrs.j, beta, n_fluid, HARMONIC, NONE, NONE, pair_coef)
+    if dirichlet is not None:
+        # known values at the particles: a Dirichlet condition without depth (no plane)
+        n_all = vol.shape[0]
+        kind = np.where(np.asarray(dirichlet, dtype=bool), DIRICHLET, 0).astype(np.int8)
+        bv = np.asarray(bvalue, dtype=float).reshape(n_all, 1)
+        normal, offset, x, floor = np.zeros((n_all, 1)), np.zeros(n_all), np.zeros((n_all, 1)), 1.0
+    elif bc is None:
+        kind, bv, normal, offset, x = NONE_KIND, NONE_2D, NONE_2D, NONE, NONE_2D
+    else:
+        if x is None:
+            raise ValueError("assemble: a boundary condition needs the positions x")
+        kind, bv, normal, offset = bc.kind, bc.value, bc.normal, bc.offset
     counts = np.empty(n_fluid, dtype=np.int32)
     _row_counts(nbrs.offsets, nbrs.j, n_fluid, counts)
     indptr = np.zeros(n_fluid + 1, dtype=np.int32)
@@ -222,8 +128,8 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
     indices = np.empty(nnz, dtype=np.int32)
     data = np.empty(nnz)
     rhs = np.empty(n_fluid)
-    _fill(nbrs.offsets, nbrs.j, nbrs.f, vol, pair_coef, n_fluid, dirichlet, bvalue, pin,
-          indptr, indices, data, rhs)
+    _fill(nbrs.offsets, nbrs.j, nbrs.f, vol, x, pair_coef, n_fluid, kind, bv, normal,
+          offset, float(floor), pin, indptr, indices, data, rhs)
     # rows hold the diagonal first, then the neighbours in list order: not sorted by
     # column (CG and the AMG setup, which sorts its own copy, do not need it)
     a = sp.csr_matrix((data, indices, indptr), shape=(n_fluid, n_fluid))
@@ -254,41 +160,17 @@ def flux_divergence(offsets, j, rx, ry, f, vol, u, n_fluid, out):
         out[i] = s
 
 
-@nb.njit(parallel=True, cache=True)
-def pressure_acceleration(offsets, j, rx, ry, f, vol, inv_rho_pair, p, binv_fluid, n_fluid,
-                          out):
-    """``-(1/rho) grad p`` with the corrected gradient over fluid neighbours (eq. 7, 22).
-
-    Each pair's pressure difference is divided by the pair's path-averaged density
-    (:func:`interface_inverse_density`) rather than by ``rho_i``: the light phase does not
-    feel the heavy phase's pressure gradient at large density ratios, and the operator is
-    the one of the pressure equation. For one density it is the corrected gradient / rho.
-    """
-    n = offsets.shape[0] - 1
-    for i in nb.prange(n):
-        gx = 0.0
-        gy = 0.0
-        pi = p[i]
-        for k in range(offsets[i], offsets[i + 1]):
-            jj = j[k]
-            if jj >= n_fluid:
-                continue
-            c = vol[jj] * (p[jj] - pi) * f[k] * inv_rho_pair[k]
-            gx += c * rx[k]
-            gy += c * ry[k]
-        out[i, 0] = -(binv_fluid[i, 0, 0] * gx + binv_fluid[i, 0, 1] * gy)
-        out[i, 1] = -(binv_fluid[i, 1, 0] * gx + binv_fluid[i, 1, 1] * gy)
-
-
 class SolveFailed(RuntimeError):
-    """An elliptic solve stopped above its tolerance."""
+    """An elliptic solve stopped above its tolerance; ``hint`` is the likely cause its
+    owner gave (the run guards print it)."""
 
-    def __init__(self, name, iterations, residual, rtol):
+    def __init__(self, name, iterations, residual, rtol, hint=""):
         super().__init__(f"{name} solve did not converge: relative residual {residual:.3e} "
                          f"after {iterations} iterations (rtol {rtol:.1e})")
         self.name = name
         self.iterations = iterations
         self.residual = residual
+        self.hint = hint
 
 
 # The sparse loops index with unsigned integers: numba then skips the negative-index
@@ -601,11 +483,12 @@ class AMGSolver:
     """
 
     def __init__(self, name="pressure", rtol=1e-8, maxiter=1000, rebuild_factor=1.5,
-                 drop=0.02, method="cg"):
+                 drop=0.02, method="cg", hint=""):
         if method not in ("cg", "bicgstab"):
             raise ValueError(f"AMGSolver: method must be 'cg' or 'bicgstab', got {method!r}")
         self.method = method
         self.name = name
+        self.hint = hint
         self.rtol = float(rtol)
         self.maxiter = int(maxiter)
         self.rebuild_factor = float(rebuild_factor)
@@ -744,7 +627,7 @@ class AMGSolver:
         self.stats["last_iterations"] = it
         self.stats["last_residual"] = res
         if not np.isfinite(res) or res > max(10 * self.rtol, 1e-6):
-            raise SolveFailed(self.name, it, res, self.rtol)
+            raise SolveFailed(self.name, it, res, self.rtol, self.hint)
         return x
 
     def _cg(self, a, b, x0):

@@ -13,31 +13,36 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sphframe import operators as op
+from sphframe import pairs as op
 from sphframe.kernel import w0
+
+# the clouds are not simulations: these tests call the pair kernels behind
+# sphframe.operators directly, with the tensors of their choice
 
 
 def grad(c, phi, binv=None, n_limit=None):
-    out = np.empty((c.n, 2))
+    out = np.empty((c.n, 1, 2))
     nb = c.nbrs
     op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol,
-                c.b_all if binv is None else binv, phi, c.n if n_limit is None else n_limit,
-                out)
-    return out
+                c.b_all if binv is None else binv, phi.reshape(-1, 1),
+                c.n if n_limit is None else n_limit, op.NONE, 1.0, out)
+    return out[:, 0]
 
 
 def div(c, u):
-    out = np.empty(c.n)
+    g = np.empty((c.n, 2, 2))
     nb = c.nbrs
-    op.divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol, c.b_all, u, out)
-    return out
+    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol, c.b_all, u, c.n, op.NONE, 1.0, g)
+    return g[:, 0, 0] + g[:, 1, 1]
 
 
 def lap(c, phi):
-    out = np.empty(c.n)
+    out = np.empty((c.n, 1))
     nb = c.nbrs
-    op.laplacian(nb.offsets, nb.j, nb.f, c.vol, c.tr_a, phi, out)
-    return out
+    op.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol, c.x, op.NONE,
+                 phi.reshape(-1, 1), c.n, op.NONE_KIND, op.NONE_2D, op.NONE_2D, op.NONE, 0.0,
+                 op.NORM_EQ9, c.tr_a, op.NONE, op.NONE_3D, out)
+    return out[:, 0]
 
 
 def centred_quadratic(x):
@@ -221,10 +226,10 @@ def test_shepard_reproduces_constants_everywhere(make_cloud):
     c = make_cloud(16, jitter=0.3, seed=14)
     out = np.empty(c.n)
     nb = c.nbrs
-    op.shepard(nb.offsets, nb.j, nb.w, w0(c.h), np.full(c.n, -2.5), c.n, out)
+    op.shepard(nb.offsets, nb.j, nb.w, w0(c.h), np.full(c.n, -2.5), c.n, op.NONE, out)
     np.testing.assert_allclose(out, -2.5, rtol=1e-14)
     # and a step field stays within its bounds (a convex combination)
     step = np.where(c.x[:, 0] < 0.5, 1.0, 0.0)
-    op.shepard(nb.offsets, nb.j, nb.w, w0(c.h), step, c.n, out)
+    op.shepard(nb.offsets, nb.j, nb.w, w0(c.h), step, c.n, op.NONE, out)
     assert out.min() >= 0.0 and out.max() <= 1.0
     assert 0.0 < out[np.abs(c.x[:, 0] - 0.5) < c.dx].min() < 1.0

@@ -31,6 +31,7 @@ from hypothesis import strategies as st
 from particle_sets import dirichlet_box
 
 from sphframe import operators as op
+from sphframe import pairs
 from sphframe.kernel import H_FACTOR, SUPPORT, kernel_values, w0
 from sphframe.neighbours import Neighbours, Space
 from sphframe.poisson import AMGSolver, assemble
@@ -63,9 +64,10 @@ def cloud(x, dx, n_fluid=None):
 
 
 def gradient(nb, vol, binv, phi, n_limit):
-    out = np.empty((nb.n_query, 2))
-    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, vol, binv, phi, n_limit, out)
-    return out
+    out = np.empty((nb.n_query, 1, 2))
+    pairs.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, vol, binv, phi.reshape(-1, 1),
+                   n_limit, pairs.NONE, 1.0, out)
+    return out[:, 0]
 
 
 def rotated_jittered_lattice(n, dx, jitter, seed, angle, origin):
@@ -122,9 +124,13 @@ def quadratic(x, c, b, hxx, hyy, hxy):
 
 
 def laplacian_eq9(nb, vol, tr_a, phi):
-    out = np.empty(nb.n_query)
-    op.laplacian(nb.offsets, nb.j, nb.f, vol, tr_a, phi, out)
-    return out
+    out = np.empty((nb.n_query, 1))
+    n = vol.shape[0]
+    pairs.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, vol, np.zeros((n, 2)),
+                    pairs.NONE, phi.reshape(-1, 1), n, pairs.NONE_KIND, pairs.NONE_2D,
+                    pairs.NONE_2D, pairs.NONE, 0.0, pairs.NORM_EQ9, tr_a, pairs.NONE,
+                    pairs.NONE_3D, out)
+    return out[:, 0]
 
 
 def laplacian_ppe(nb, vol, phi, beta=1.0):

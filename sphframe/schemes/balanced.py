@@ -7,8 +7,9 @@ One step (neighbour lists at ``x^n`` and at ``x*``, from one Verlet candidate li
 2. plugins' auxiliary fields, then forces into ``acc`` (accelerations);
 3. ``dt`` from CFL and the plugins' limits; predictor ``v* = v^n + dt acc`` (eq. 19);
 4. pressure Poisson equation ``div(grad p / rho) = div v* / dt`` (eq. 21), symmetric
-   M-matrix, AMG-preconditioned CG, warm-started; forces given in the projection's own
-   discrete form (``sph_balanced_forces``: surface tension) add their source here;
+   M-matrix, AMG-preconditioned CG, warm-started; the plugins' interfacial potentials
+   (``sph_interfacial_potentials``: surface tension) add their source here, applied with
+   the pressure's own operators (:meth:`Scheme.interfacial_forces`);
 5. corrector ``v^{n+1} = v* - dt grad p / rho`` (eq. 22) plus the balanced forces;
 6. ``x^{n+1} = x^n + dt (v^n + v^{n+1})/2 + dr + dr_vol`` with shifting ``dr`` (eq. 18,
    23) and, with ``Scene.volume_relaxation_time`` (or the older per-step
@@ -16,7 +17,8 @@ One step (neighbour lists at ``x^n`` and at ``x*``, from one Verlet candidate li
    density back to the lattice value.
 
 Across a density interface each pair uses the density averaged along its segment
-(:func:`~sphframe.poisson.interface_inverse_density`) in the pressure equation; the
+(:func:`~sphframe.operators.pair_mean` with ``mean="path_inverse"``) in the pressure
+equation; the
 corrector caps that coefficient at ``1/rho_i`` across large density ratios
 (:meth:`BalancedScheme.acceleration_pairs`).
 
@@ -45,17 +47,8 @@ import math
 
 import numpy as np
 
-from ..operators import shepard
-from ..poisson import (
-    AMGSolver,
-    SolveFailed,
-    assemble,
-    cap_heavy_pairs,
-    flux_divergence,
-    interface_distance,
-    interface_inverse_density,
-    pressure_acceleration,
-)
+from .. import operators as op
+from ..poisson import AMGSolver, SolveFailed, assemble, cap_heavy_pairs, flux_divergence
 from ..state import VOLUME_POTENTIAL
 from .base import Scheme, Stopwatch
 
@@ -143,8 +136,7 @@ class BalancedScheme(Scheme):
         if beta > 0.0:
             drv = self.volume_displacement(nb, a, inv_acc, beta)
         sw.lap("volume_relaxation")
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_acc, st.p,
-                              st.info["b_fluid"], nf, self._ap)
+        op.gradient(st, nb, st.p, self._ap, weights=inv_acc, sign=-1.0)
         v[:nf] += dt * (self._ap + abal)
         # final positions (eq. 23)
         st.x[:nf] = self._xold + 0.5 * dt * (self._vold + v[:nf]) + dr
@@ -170,8 +162,9 @@ class BalancedScheme(Scheme):
         src = self._div / tau
         abal = self._acc_bal
         abal[:] = 0.0
-        self.hook.sph_balanced_forces(state=st, nbrs=nb, pair_coef=inv_rho,
-                                      acc_coef=inv_acc, source=src, acc=abal)
+        self.interfacial_forces(nb, inv_rho, inv_acc, src, abal)
+        if "projection_coefficients" in self.model.requested:
+            st._quantities["projection_coefficients"] = inv_rho
         rhs = -st.vol[:nf] * src
         sw.lap("ppe_assemble")
         p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
@@ -185,14 +178,12 @@ class BalancedScheme(Scheme):
         st = self.state
         if self._pair_buf is None or self._pair_buf.shape[0] < nb.n_pairs:
             self._pair_buf = np.empty(int(nb.n_pairs * 1.2) + 16)
-        out = self._pair_buf[: nb.n_pairs]
+        out = self._pair_buf
         if self.model.multi_density:
-            shepard(nb.offsets, nb.j, nb.w, self.model.w0, st.rho, st.n_fluid, self._rho_s)
-            interface_distance(nb.offsets, nb.j, nb.rx, nb.ry, st.rho, st.n_fluid,
-                               1.5 * st.dx, self._dist)
-        interface_inverse_density(nb.offsets, nb.j, st.rho, self._rho_s, self._dist,
-                                  st.n_fluid, out)
-        return out
+            op.shepard(st, nb, st.rho, self._rho_s)
+            op.interface_distance(st, nb, st.rho, self._dist)
+        return op.pair_mean(st, nb, st.rho, out, mean="path_inverse", distance=self._dist,
+                            smooth=self._rho_s)
 
     def acceleration_pairs(self, nb, inv_rho):
         """Per-pair coefficients of the corrector: ``1/rho_ij``, capped at ``1/rho_i`` for a
@@ -263,6 +254,4 @@ class BalancedScheme(Scheme):
             self._dr_vol[:] = 0.0
             return self._dr_vol
         phi[:nf] = sol
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_rho, phi,
-                              st.info["b_fluid"], nf, self._dr_vol)
-        return self._dr_vol
+        return op.gradient(st, nb, phi, self._dr_vol, weights=inv_rho, sign=-1.0)

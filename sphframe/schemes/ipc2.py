@@ -70,7 +70,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..poisson import assemble, flux_divergence, pressure_acceleration
+from .. import operators as op
+from ..poisson import assemble, flux_divergence
 from ..state import FieldSpec
 from .balanced import BalancedScheme
 from .base import Stopwatch
@@ -205,8 +206,7 @@ class IPC2Scheme(BalancedScheme):
         st = self.state
         nf = st.n_fluid
         a, inv_acc = self.solve_pressure(nb, tau, sw)
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_acc, st.p,
-                              st.info["b_fluid"], nf, self._ap)
+        op.gradient(st, nb, st.p, self._ap, weights=inv_acc, sign=-1.0)
         st.v[:nf] += tau * (self._ap + self._acc_bal)
         return a, inv_acc
 
@@ -228,9 +228,7 @@ class IPC2Scheme(BalancedScheme):
         pf[:nf] = w0 * st.p[:nf] + w1 * p1[:nf] + w2 * p2[:nf]
         p2[:nf] = p1[:nf]
         p1[:nf] = st.p[:nf]
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, inv_acc, pf,
-                              st.info["b_fluid"], nf, self._apf)
-        return self._apf
+        return op.gradient(st, nb, pf, self._apf, weights=inv_acc, sign=-1.0)
 
     def _start(self, nb, t_stop, sw):
         """``F^0``, the pressure history and the first step's ``dt`` (see the module
@@ -247,9 +245,8 @@ class IPC2Scheme(BalancedScheme):
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.v, nf, self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol,
-                              self.acceleration_pairs(nb, inv_rho), q, st.info["b_fluid"],
-                              nf, self._ap)
+        op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
+                    sign=-1.0)
         st.v[:nf] += self._ap
         # a half step: forces at x^0, projection at x^0 + dt/2 v^0
         x0 = st.x[:nf].copy()

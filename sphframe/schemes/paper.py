@@ -33,15 +33,8 @@ import logging
 
 import numpy as np
 
-from ..operators import velocity_gradient
-from ..poisson import (
-    AMGSolver,
-    assemble,
-    flux_divergence,
-    pressure_acceleration,
-    row_pair_values,
-    scale_rows,
-)
+from .. import operators as op
+from ..poisson import AMGSolver, assemble, flux_divergence, row_pair_values, scale_rows
 from .base import Scheme, Stopwatch
 
 log = logging.getLogger("sphframe")
@@ -55,6 +48,7 @@ class PaperScheme(Scheme):
                    "density, eq. 9 Laplacian, per-particle PPE coefficients (BiCGSTAB)")
     balanced_forces = False
     own_density_forces = True
+    requires = ("correction_fluid", "correction_all", "moment_trace")
 
     def attach(self, model):
         super().attach(model)
@@ -109,8 +103,7 @@ class PaperScheme(Scheme):
         # eq. 19
         v[:nf] += dt * acc
         # eq. 20 at x^n, corrected divergence over all neighbours
-        velocity_gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.info["b_all"], v,
-                          self._grad)
+        op.gradient(st, nb, v, self._grad, over="all")
         shrink = 1.0 - dt * (self._grad[:, 0, 0] + self._grad[:, 1, 1])
         psi_star = m.psi * shrink
         np.multiply(st.rho[:nf], shrink, out=self._rho_star)
@@ -127,7 +120,7 @@ class PaperScheme(Scheme):
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=ones)
         row = self._row
-        np.multiply(2.0 + st.info["tr_a"], self._rho_star, out=row)
+        np.multiply(2.0 + st.quantity("moment_trace"), self._rho_star, out=row)
         np.divide(4.0, row, out=row)
         scale_rows(a.indptr, a.data, row)
         rhs = -st.vol[:nf] * self._div / dt
@@ -138,8 +131,9 @@ class PaperScheme(Scheme):
         sw.lap("ppe_solve")
         # eq. 22 with the per-particle 1/rho*_i
         row_pair_values(nb.offsets, 1.0 / self._rho_star, pair)
-        pressure_acceleration(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, pair, st.p,
-                              st.info["b_fluid"], nf, self._ap)
+        if "projection_coefficients" in m.requested:
+            st._quantities["projection_coefficients"] = pair
+        op.gradient(st, nb, st.p, self._ap, weights=pair, sign=-1.0)
         v[:nf] += dt * self._ap
         # eq. 23
         x[:nf] = self._xold + 0.5 * dt * (self._vold + v[:nf]) + dr

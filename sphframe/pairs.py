@@ -1,0 +1,372 @@
+"""The numba pair loops behind :mod:`sphframe.operators`: one kernel per operator.
+
+Every kernel walks the CSR neighbour lists of :mod:`sphframe.neighbours` over whole arrays
+(``offsets``, ``j``; per pair ``rx``, ``ry``, ``w``, ``f``). Conventions: ``r_ij = x_i -
+x_j``, ``grad_i W_ij = F_ij r_ij`` with ``F = (dW/dr)/r < 0``, particle volume
+``V_j = 1/psi_j``; only the fluid particles ``i < n_query`` are rows; a neighbour
+``j >= n_fluid`` is a boundary (wall) particle. Fields with components are ``(n, m)``
+arrays (``m = 1`` for a scalar, viewed so by the callers); the kernels loop over the
+components outside the pair loop, so that each sum stays in a register.
+
+Plugins call the wrappers of :mod:`sphframe.operators`; these kernels are the low-level
+layer (tests reach them directly with their own clouds).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from .boundary import DIRICHLET, NEUMANN, SLIP
+
+#: pair means of :func:`pair_mean` (see there)
+HARMONIC, ARITHMETIC, PATH, PATH_INVERSE, DEFINED = 0, 1, 2, 3, 4
+#: row normalisations of :func:`laplacian`: the pressure equation's plain pair sum
+#: ``2 sum``; ``4 / tr a_i`` (exact for ``|x|^2`` on any neighbourhood); eq. 9's
+#: ``8 / (2 + tr a_i)``
+NORM_PAIR, NORM_TRACE, NORM_EQ9 = 0, 1, 2
+
+
+@nb.njit(parallel=True, cache=True)
+def number_density(offsets, j, w, w0, psi):
+    """``psi_i = W(0) + sum_j W_ij`` for the query particles."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        s = w0
+        for k in range(offsets[i], offsets[i + 1]):
+            s += w[k]
+        psi[i] = s
+
+
+@nb.njit(cache=True, inline="always")
+def _inv2(a, b, c, d):
+    det = a * d - b * c
+    if abs(det) < 1e-12:
+        # degenerate neighbourhood (isolated particle): fall back to no correction
+        return 1.0, 0.0, 0.0, 1.0
+    inv = 1.0 / det
+    return d * inv, -b * inv, -c * inv, a * inv
+
+
+@nb.njit(parallel=True, cache=True)
+def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want_all,
+               want_fluid, want_trace):
+    """Inverse moment matrices ``B = (-sum_j V_j F_ij r_ij r_ij)^-1`` over all neighbours
+    (``b_all``) and over fluid neighbours (``b_fluid``), and ``tr a_i`` of the all-neighbour
+    moments (``tr_all``); only the parts asked for (``want_*``) are computed and written."""
+    n = offsets.shape[0] - 1
+    need_all = want_all or want_trace
+    for i in nb.prange(n):
+        axx = 0.0
+        axy = 0.0
+        ayy = 0.0
+        fxx = 0.0
+        fxy = 0.0
+        fyy = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            c = -vol[jj] * f[k]
+            xx = c * rx[k] * rx[k]
+            xy = c * rx[k] * ry[k]
+            yy = c * ry[k] * ry[k]
+            if need_all:
+                axx += xx
+                axy += xy
+                ayy += yy
+            if want_fluid and jj < n_fluid:
+                fxx += xx
+                fxy += xy
+                fyy += yy
+        if want_trace:
+            tr_all[i] = axx + ayy
+        if want_all:
+            b00, b01, b10, b11 = _inv2(axx, axy, axy, ayy)
+            b_all[i, 0, 0] = b00
+            b_all[i, 0, 1] = b01
+            b_all[i, 1, 0] = b10
+            b_all[i, 1, 1] = b11
+        if want_fluid:
+            b00, b01, b10, b11 = _inv2(fxx, fxy, fxy, fyy)
+            b_fluid[i, 0, 0] = b00
+            b_fluid[i, 0, 1] = b01
+            b_fluid[i, 1, 0] = b10
+            b_fluid[i, 1, 1] = b11
+
+
+@nb.njit(parallel=True, cache=True)
+def gradient(offsets, j, rx, ry, f, vol, binv, u, n_limit, weight, sign, out):
+    """Corrected gradient (eq. 7) of each component of ``u`` (n, m):
+    ``out[i, c] = sign B_i sum_j V_j w_ij (u_jc - u_ic) F_ij r_ij`` (``out`` (n_query, m,
+    2)), neighbours ``j >= n_limit`` skipped; ``weight`` is a per-pair factor ``w_ij``
+    (length 0: none).
+
+    Pass ``n_limit = n`` (all particles) with the all-neighbour tensor, or
+    ``n_limit = n_fluid`` with the fluid-only tensor. With ``sign = -1`` and the pressure
+    equation's ``1/rho_ij`` as weight it is the projection's ``-grad p / rho``: the
+    pressure, the balanced forces and a plugin's gradient are one operator.
+    """
+    n = offsets.shape[0] - 1
+    m = u.shape[1]
+    weighted = weight.shape[0] > 0
+    for i in nb.prange(n):
+        for c in range(m):
+            gx = 0.0
+            gy = 0.0
+            ui = u[i, c]
+            for k in range(offsets[i], offsets[i + 1]):
+                jj = j[k]
+                if jj >= n_limit:
+                    continue
+                q = vol[jj] * (u[jj, c] - ui) * f[k]
+                if weighted:
+                    q *= weight[k]
+                gx += q * rx[k]
+                gy += q * ry[k]
+            out[i, c, 0] = sign * (binv[i, 0, 0] * gx + binv[i, 0, 1] * gy)
+            out[i, c, 1] = sign * (binv[i, 1, 0] * gx + binv[i, 1, 1] * gy)
+
+
+@nb.njit(cache=True, inline="always")
+def wall_distances(x, i, b, normal, offset, floor):
+    """``(d_i, d_b)``: the fluid particle's distance to the wall plane of boundary particle
+    ``b`` (at least ``floor``) and ``b``'s depth behind it."""
+    pi = 0.0
+    pb = 0.0
+    for a in range(normal.shape[1]):
+        pi += normal[b, a] * x[i, a]
+        pb += normal[b, a] * x[b, a]
+    return max(pi - offset[b], floor), offset[b] - pb
+
+
+@nb.njit(parallel=True, cache=True)
+def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
+              floor, norm, tr_a, divide, grad, out):
+    """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
+    (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
+    ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``4 / tr a_i`` (:data:`NORM_TRACE`) or
+    ``8 / (2 + tr a_i)`` (:data:`NORM_EQ9`), divided by ``divide[i]`` when given.
+
+    A boundary neighbour ``b`` enters by its condition (``kind``, ``value``, ``normal``,
+    ``offset``; see :mod:`sphframe.boundary`; ``kind`` of length 0: every boundary pair
+    drops out): Dirichlet as the mirror ``(1 + d_b / d_i)(u_i - value_b)``, Neumann with
+    the known ``c (u_i - u_b) = -(d_i + d_b) value_b``, Slip as the mirror of the normal
+    component only; other boundary pairs (zero flux) drop out. ``d_i`` is at least
+    ``floor``.
+
+    With ``grad`` (n_query, m, 2) given, the gradient of ``u`` at the rows (corrected, over
+    fluid neighbours), each pair's difference loses its linear part, ``u_i - u_j - r_ij .
+    grad u_i`` (for a Dirichlet or Neumann wall pair, the mirror's ``(d_i + d_b) n . grad
+    u_i``): the operator is then exact for linear fields on any particle distribution
+    (first-order consistent), where the plain pair sum errs by the distribution's first
+    moment times the gradient; it is no longer exactly conservative.
+    """
+    n = offsets.shape[0] - 1
+    m = u.shape[1]
+    has_coef = coef.shape[0] > 0
+    has_bc = kind.shape[0] > 0
+    has_div = divide.shape[0] > 0
+    has_grad = grad.shape[0] > 0
+    for i in nb.prange(n):
+        if norm == NORM_TRACE:
+            g = 4.0 / tr_a[i]
+        elif norm == NORM_EQ9:
+            g = 8.0 / (2.0 + tr_a[i])
+        else:
+            g = 2.0
+        if has_div:
+            g = g / divide[i]
+        for c in range(m):
+            s = 0.0
+            ui = u[i, c]
+            gx = grad[i, c, 0] if has_grad else 0.0
+            gy = grad[i, c, 1] if has_grad else 0.0
+            for k in range(offsets[i], offsets[i + 1]):
+                jj = j[k]
+                ck = coef[k] if has_coef else 1.0
+                if jj < n_fluid:
+                    d = ui - u[jj, c]
+                    if has_grad:
+                        d -= gx * rx[k] + gy * ry[k]
+                else:
+                    if not has_bc:
+                        continue
+                    kb = kind[jj]
+                    if kb == DIRICHLET:
+                        di, db = wall_distances(x, i, jj, normal, offset, floor)
+                        beta = 1.0 + db / di
+                        d = beta * (ui - value[jj, c])
+                        if has_grad:
+                            d0, _ = wall_distances(x, i, jj, normal, offset, -np.inf)
+                            d -= beta * d0 * (gx * normal[jj, 0] + gy * normal[jj, 1])
+                    elif kb == SLIP:
+                        di, db = wall_distances(x, i, jj, normal, offset, floor)
+                        beta = 1.0 + db / di
+                        en = 0.0
+                        for a in range(m):
+                            en += (u[i, a] - value[jj, a]) * normal[jj, a]
+                        d = beta * en * normal[jj, c]
+                    elif kb == NEUMANN:
+                        di, db = wall_distances(x, i, jj, normal, offset, -np.inf)
+                        s += vol[jj] * f[k] * (-(di + db) * value[jj, c])
+                        if not has_grad:
+                            continue
+                        d = -(di + db) * (gx * normal[jj, 0] + gy * normal[jj, 1])
+                    else:
+                        continue
+                s += vol[jj] * ck * f[k] * d
+            out[i, c] = g * s
+
+
+@nb.njit(parallel=True, cache=True)
+def shepard(offsets, j, w, w0, phi, n_limit, weight, out):
+    """Kernel-smoothed field ``sum_j W_ij a_j phi_j / sum_j W_ij a_j`` over the particle
+    itself (``W(0)``) and its neighbours ``j < n_limit`` (eq. 13 for the colour), with
+    per-particle weights ``a`` (length 0: 1); 0 where the weights sum to zero."""
+    n = offsets.shape[0] - 1
+    weighted = weight.shape[0] > 0
+    for i in nb.prange(n):
+        if weighted:
+            a = w0 * weight[i]
+            num = a * phi[i]
+            den = a
+        else:
+            num = w0 * phi[i]
+            den = w0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_limit:
+                if weighted:
+                    a = w[k] * weight[jj]
+                    num += a * phi[jj]
+                    den += a
+                else:
+                    num += w[k] * phi[jj]
+                    den += w[k]
+        out[i] = num / den if den > 0.0 else 0.0
+
+
+@nb.njit(parallel=True, cache=True)
+def pair_mean(offsets, j, a, n_fluid, mode, dist, smooth, out):
+    """Per-pair mean ``a_ij`` of a per-particle value ``a``; boundary pairs get ``a_i``
+    (:data:`PATH_INVERSE`: ``1/a_i``).
+
+    ``mode``: :data:`HARMONIC` ``2 a_i a_j / (a_i + a_j)`` (0 where both are 0);
+    :data:`ARITHMETIC`; :data:`PATH` the series mean ``1 / (s / a_i + (1 - s) / a_j)`` and
+    :data:`PATH_INVERSE` the inverse of the path average ``1 / (s a_i + (1 - s) a_j)``,
+    with the interface at the fraction ``s = d_i / (d_i + d_j)`` of the segment from
+    ``i`` (``dist``: the particles' distances to the interface,
+    :func:`interface_distance`); where a distance is missing, ``s`` is where the smoothed
+    value ``smooth`` crosses the mean of the two (clipped to [0, 1]), or 1/2 without
+    ``smooth`` (length 0); equal values give the value (its inverse); :data:`DEFINED` the
+    mean of the two values, or the one that is not zero when the other is (zero meaning
+    "no value here": Basilisk's rule for interfacial potentials at a face).
+    """
+    n = offsets.shape[0] - 1
+    has_smooth = smooth.shape[0] > 0
+    for i in nb.prange(n):
+        ai = a[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                out[k] = 1.0 / ai if mode == PATH_INVERSE else ai
+                continue
+            aj = a[jj]
+            if mode == HARMONIC:
+                out[k] = 2.0 * ai * aj / (ai + aj) if ai + aj != 0.0 else 0.0
+            elif mode == ARITHMETIC:
+                out[k] = 0.5 * (ai + aj)
+            elif mode == DEFINED:
+                if ai == 0.0:
+                    out[k] = aj
+                elif aj == 0.0:
+                    out[k] = ai
+                else:
+                    out[k] = 0.5 * (ai + aj)
+            elif aj == ai:
+                out[k] = 1.0 / ai if mode == PATH_INVERSE else ai
+            else:
+                sfrac = 0.5
+                dsum = dist[i] + dist[jj]
+                if np.isfinite(dsum) and dsum > 0.0:
+                    sfrac = dist[i] / dsum
+                elif has_smooth:
+                    d = smooth[jj] - smooth[i]
+                    if d != 0.0:
+                        sfrac = (0.5 * (ai + aj) - smooth[i]) / d
+                        sfrac = min(max(sfrac, 0.0), 1.0)
+                if mode == PATH_INVERSE:
+                    out[k] = 1.0 / (sfrac * ai + (1.0 - sfrac) * aj)
+                else:
+                    out[k] = 1.0 / (sfrac / ai + (1.0 - sfrac) / aj)
+
+
+@nb.njit(parallel=True, cache=True)
+def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
+    """Distance from each fluid particle near an interface (between particles of different
+    ``label``: a density, a phase index) to the interface (``inf`` for particles with no
+    neighbour of another label).
+
+    Interface points are the midpoints of close pairs (``|r_ij| < r_close``) of fluid
+    particles of different label, gathered over the particle's own pairs and its fluid
+    neighbours' pairs; the distance is to the nearest one. Every particle gets its own
+    distance to one common set of points, so the fractions that :func:`pair_mean` derives
+    from it are consistent between pairs. On a lattice cut by a plane between two rows every
+    such midpoint lies on the plane and the distance is exact; on a curved interface the
+    points are about ``dx / 2`` apart along it and the distance is off by at most about
+    ``dx / 16``.
+    """
+    n = offsets.shape[0] - 1
+    rc2 = r_close * r_close
+    # 1: owns a close pair across the interface; 2: another label within the support
+    mark = np.zeros(n, dtype=np.int8)
+    for i in nb.prange(n):
+        ri = label[i]
+        m = 0
+        for k in range(offsets[i], offsets[i + 1]):
+            ll = j[k]
+            if ll >= n_fluid or label[ll] == ri:
+                continue
+            m = 2
+            if rx[k] * rx[k] + ry[k] * ry[k] < rc2:
+                m = 1
+                break
+        mark[i] = m
+    for i in nb.prange(n):
+        best = np.inf
+        if mark[i] == 0:
+            dist[i] = best
+            continue
+        ri = label[i]
+        if mark[i] == 1:
+            # own close pairs: x_i - midpoint = r_il / 2
+            for k in range(offsets[i], offsets[i + 1]):
+                ll = j[k]
+                if ll >= n_fluid or label[ll] == ri:
+                    continue
+                d2 = rx[k] * rx[k] + ry[k] * ry[k]
+                if d2 < rc2:
+                    best = min(best, 0.25 * d2)
+        # neighbours' close pairs: x_i - midpoint = r_ik + r_kl / 2
+        for k in range(offsets[i], offsets[i + 1]):
+            kk = j[k]
+            if kk >= n_fluid or mark[kk] != 1:
+                continue
+            rk = label[kk]
+            for q in range(offsets[kk], offsets[kk + 1]):
+                ll = j[q]
+                if ll >= n_fluid or label[ll] == rk:
+                    continue
+                d2 = rx[q] * rx[q] + ry[q] * ry[q]
+                if d2 >= rc2:
+                    continue
+                ex = rx[k] + 0.5 * rx[q]
+                ey = ry[k] + 0.5 * ry[q]
+                best = min(best, ex * ex + ey * ey)
+        dist[i] = np.sqrt(best)
+
+
+#: a length-0 array: "not given" for the optional array arguments of the kernels
+NONE = np.empty(0)
+NONE_KIND = np.empty(0, dtype=np.int8)
+NONE_2D = np.empty((0, 1))
+NONE_3D = np.empty((0, 1, 2))
