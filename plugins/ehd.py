@@ -4,9 +4,10 @@ Each fluid carries a permittivity ``eps`` (F m-1) and a conductivity ``sigma`` (
 Every step, at the positions ``x^n`` and before the forces:
 
 1. the potential from charge conservation with instantaneous relaxation,
-   ``div(sigma grad phi) = 0``, assembled like the pressure equation (symmetric M-matrix
-   ``-V L``, :func:`sphframe.poisson.assemble`) and solved by the same AMG-preconditioned
-   CG, warm-started from the previous potential;
+   ``div(sigma grad phi) = 0``, by the public elliptic solve
+   (:class:`sphframe.operators.EllipticSolver`: assembled like the pressure equation, a
+   symmetric M-matrix ``-V L``, AMG-preconditioned CG), warm-started from the previous
+   potential, its hierarchy carried across particle re-sorts (``sph_reordered``);
 2. the field ``E = -grad phi`` (corrected gradient, eq. 7, over fluid neighbours);
 3. the free charge ``q = div(eps E) = -div(eps grad phi)`` (eq. 16) in the same discrete
    form as the potential's operator, so that it vanishes to solver tolerance wherever
@@ -49,9 +50,11 @@ interface between the pair by the particles' distances to it and takes the serie
 which overstates the flux through a layer of low conductivity.
 
 Electric boundaries: ``potential={"bottom": 0.0, "top": 1.0}`` fixes the potential (V) on
-those walls (Dirichlet; the wall particles take the value mirrored through the wall
-plane, exact for a potential linear across it); a wall side not named has zero normal
-gradient (insulating); a periodic side stays periodic (no potential may be given there).
+those walls: the plugin states ``Dirichlet`` conditions of its field ``phi`` there
+(``sph_boundary_conditions``; the wall particles take the value mirrored through the wall
+plane, exact for a potential linear across it, see :mod:`sphframe.boundary`); a wall side
+not named has zero normal gradient (insulating); a periodic side stays periodic (no
+potential may be given there: the scene says so at construction).
 
 Where an interface meets an insulating wall the charge reads low: the wall's pairs drop out
 of the charge operator as they do from the potential's, which is exact for the potential
@@ -70,26 +73,20 @@ import math
 
 import numpy as np
 
+from sphframe import operators as op
+from sphframe.boundary import Dirichlet
 from sphframe.geometry import SIDE_AXIS, SIDES
 from sphframe.hookspecs import hookimpl
-from sphframe.operators import gradient, velocity_gradient
 from sphframe.plugin import Plugin
-from sphframe.poisson import AMGSolver, assemble, interface_distance
 from sphframe.scene import check_number
 from sphframe.state import FieldSpec
 
-from ._ehd_kernels import (
-    ARITHMETIC,
-    HARMONIC,
-    PATH,
-    add_force_density,
-    electric_acceleration,
-    maxwell_stress_force,
-    pair_coefficients,
-    weighted_laplacian,
-)
+from ._ehd_kernels import add_force_density, electric_acceleration, maxwell_stress, stress_force
 
-MEANS = {"harmonic": HARMONIC, "arithmetic": ARITHMETIC, "path": PATH}
+MEANS = ("harmonic", "path", "arithmetic")
+#: the potential's mirror keeps a fluid particle at least this far (in dx) from an
+#: electrode's plane (an elliptic solve has no stiffness to bound)
+MIRROR_FLOOR = 0.1
 
 
 class EHD(Plugin):
@@ -104,6 +101,7 @@ class EHD(Plugin):
 
     name = "ehd"
     provides = ("phi", "E", "q")
+    requires = ("correction_fluid", "correction_all", "moment_trace")
 
     def __init__(self, potential=None, mean="harmonic", rtol=1e-8, force="stress"):
         if not isinstance(potential, dict) or not potential:
@@ -128,7 +126,9 @@ class EHD(Plugin):
         axes = {SIDE_AXIS[s][0] for s in self.potential}
         #: the axis of the applied field (None when electrodes sit on both axes)
         self.field_axis = axes.pop() if len(axes) == 1 else None
-        self.solver = AMGSolver("potential", rtol=self.rtol)
+        self.solver = op.EllipticSolver(
+            "electric potential", rtol=self.rtol, floor=MIRROR_FLOOR,
+            hint="particles clustered at an electrode or a huge conductivity ratio")
 
     def params(self):
         return {"potential": self.potential, "mean": self.mean, "rtol": self.rtol,
@@ -143,25 +143,22 @@ class EHD(Plugin):
                 if getattr(f, prop) is None:
                     raise ValueError(f"ehd: Fluid '{f.name}' has no {prop}; give every fluid a "
                                      f"{prop} > 0 ({unit}) in a scene with the ehd plugin")
-        for side in self.potential:
-            owner = scene.side_owner.get(side)
-            if owner == "periodic":
-                raise ValueError(f"ehd: potential given on side '{side}', which is periodic; "
-                                 f"a potential boundary needs a wall there")
-            if owner != "walls":
-                raise ValueError(f"ehd: potential given on side '{side}', which has no wall "
-                                 f"(its boundary is {owner!r}); electrodes are walls")
+
+    @hookimpl
+    def sph_boundary_conditions(self, scene):
+        # electrodes; the other walls are insulating (the default)
+        return {"phi": {side: Dirichlet(value) for side, value in self.potential.items()}}
 
     @hookimpl
     def sph_declare_fields(self, scene):
         own = self.name
         return [
             FieldSpec("phi", (), units="V", long_name="electric potential", saved=True,
-                      owner=own),
+                      owner=own, history_name="electric_potential"),
             FieldSpec("E", (2,), units="V m-1", long_name="electric field", saved=True,
-                      owner=own),
+                      owner=own, history_name="electric_field"),
             FieldSpec("q", (), units="C m-3", long_name="free charge density", saved=True,
-                      owner=own),
+                      owner=own, history_name="free_charge_density"),
             FieldSpec("eps", (), units="F m-1", long_name="permittivity", owner=own),
             FieldSpec("sigma", (), units="S m-1", long_name="conductivity", owner=own),
             FieldSpec("electric_force", (2,), units="N m-3",
@@ -179,39 +176,7 @@ class EHD(Plugin):
         bulk = next(k for k, f in enumerate(scene.fluids) if f.region is None)
         state["eps"][nf:] = eps[bulk]
         state["sigma"][nf:] = sig[bulk]
-        # electrode particles: the wall particles behind a potential side's plane (whichever
-        # wall owns the corners), mirrored through that plane
-        self._dirichlet = np.zeros(n, dtype=np.bool_)
-        self._bvalue = np.zeros(n)
-        self._dnormal = np.zeros((n, 2))
-        self._doffset = np.zeros(n)
-        depth_best = np.zeros(n)
-        xb = state.x[nf:]
-        lo, hi = scene.domain.lo, scene.domain.hi
-        for side, value in self.potential.items():
-            axis, sign = SIDE_AXIS[side]
-            plane = hi[axis] if sign > 0 else lo[axis]
-            depth = np.zeros(n)
-            depth[nf:] = sign * (xb[:, axis] - plane)
-            sel = depth > depth_best
-            self._dirichlet |= sel
-            self._bvalue[sel] = value
-            self._dnormal[sel] = 0.0
-            self._dnormal[sel, axis] = -sign              # into the fluid
-            self._doffset[sel] = -sign * plane
-            depth_best = np.maximum(depth_best, depth)
-        # a corner particle also behind an insulating wall is left out, like that wall: the
-        # fluid particle in the corner then sees the electrode's mirror only over the
-        # fluid's own extent, and a potential linear across the electrode stays exact
-        for side in SIDES:
-            if side in self.potential:
-                continue
-            axis, sign = SIDE_AXIS[side]
-            plane = hi[axis] if sign > 0 else lo[axis]
-            behind = np.zeros(n, dtype=np.bool_)
-            behind[nf:] = sign * (xb[:, axis] - plane) > 0
-            self._dirichlet &= ~behind
-        state["phi"][nf:] = self._bvalue[nf:]
+        self._bc = state.boundary("phi")
         self._h, self._dx = state.h, state.dx
         self._multi = len(set(eps.tolist())) > 1 or len(set(sig.tolist())) > 1
         self._dist = np.full(nf, np.inf)
@@ -219,7 +184,9 @@ class EHD(Plugin):
         self._ceps = np.empty(0)
         self._lap = np.zeros(nf)
         self._geps = np.zeros((nf, 2))
-        self._ids = None
+        self._stress = np.zeros((n, 3))
+        self._grad_t = np.zeros((nf, 3, 2))
+        self._grad_v = np.zeros((nf, 2, 2))
         self._dispersed = scene.dispersed
         self._eps_max = float(eps.max())
         self._rho_min = float(min(f.rho for f in scene.fluids))
@@ -228,50 +195,41 @@ class EHD(Plugin):
     def _coefficients(self, state, nbrs, prop, out):
         if out.shape[0] < nbrs.n_pairs:
             out = np.empty(int(nbrs.n_pairs * 1.2) + 16)
-        pair_coefficients(nbrs.offsets, nbrs.j, state.x, prop, state.n_fluid, MEANS[self.mean],
-                          self._dist, self._dirichlet, self._dnormal, self._doffset,
-                          0.1 * self._dx, out)
+        op.pair_mean(state, nbrs, prop, out, mean=self.mean,
+                     distance=self._dist if self.mean == "path" else None)
         return out
+
+    @hookimpl
+    def sph_reordered(self, state, perm):
+        # carry the AMG coarsening over to the new numbering (drop it: None)
+        self.solver.reordered(perm)
 
     @hookimpl
     def sph_auxiliary(self, state, nbrs):
         nf = state.n_fluid
-        if self._ids is None:
-            self._ids = state.ids.copy()
-        elif not np.array_equal(self._ids, state.ids):
-            # particles re-sorted: carry the AMG coarsening over to the new numbering
-            where = np.empty(nf, dtype=np.int64)
-            where[self._ids] = np.arange(nf)
-            self.solver.permute(where[state.ids])
-            self._ids[:] = state.ids
         if self._multi and self.mean == "path":
-            interface_distance(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, state.phase, nf,
-                               1.5 * self._dx, self._dist)
+            op.interface_distance(state, nbrs, state.phase, self._dist)
         self._csig = self._coefficients(state, nbrs, state["sigma"], self._csig)
-        csig = self._csig[: nbrs.n_pairs]
-        a, rhs = assemble(nbrs, state.vol, None, nf, dirichlet=self._dirichlet,
-                          bvalue=self._bvalue, pair_coef=csig)
         phi = state["phi"]
-        phi[:nf] = self.solver.solve(a, rhs, x0=phi[:nf])      # the solver copies x0
-        e = state["E"]
-        gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                 state.info["b_fluid"], phi, nf, e)
-        e[:nf] *= -1.0
+        phi[:nf] = self.solver.solve(state, nbrs, self._csig, bc=self._bc, x0=phi)
+        e = op.gradient(state, nbrs, phi, state["E"])
+        e *= -1.0
         self._ceps = self._coefficients(state, nbrs, state["eps"], self._ceps)
-        weighted_laplacian(nbrs.offsets, nbrs.j, nbrs.f, state.vol, self._ceps[: nbrs.n_pairs],
-                           phi, nf, self._dirichlet, self._bvalue, state.info["tr_a"], self._lap)
+        op.laplacian(state, nbrs, phi, self._lap, coef=self._ceps, bc=self._bc,
+                     floor=MIRROR_FLOOR)
         state["q"][:nf] = -self._lap
         if self._multi and self.force == "product":
-            gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                     state.info["b_fluid"], state["eps"], nf, self._geps)
+            op.gradient(state, nbrs, state["eps"], self._geps)
 
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
         nf = state.n_fluid
         if self.force == "stress":
             fe = state["electric_force"]
-            maxwell_stress_force(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                                 state.info["b_fluid"], state["eps"], state["E"], nf, fe)
+            t = self._stress
+            maxwell_stress(state["eps"], state["E"], nf, t)
+            g = op.gradient(state, nbrs, t, self._grad_t)
+            stress_force(g, nf, fe)
             add_force_density(fe, state.rho, nf, acc)
             return
         electric_acceleration(state["E"], state["q"], self._geps, state.rho, nf, acc,
@@ -284,7 +242,8 @@ class EHD(Plugin):
         if not e2 > 0.0:
             return None
         dt = 0.25 * math.sqrt(self._rho_min * self._h ** 2 / (2 * math.pi * self._eps_max * e2))
-        return dt, "electric stress (0.25 sqrt(rho h^2 / (2 pi eps |E|^2)))"
+        return (dt, "electric stress (0.25 sqrt(rho h^2 / (2 pi eps |E|^2)))",
+                "the electric-stress limit dominates; a weaker field or finer dx relaxes it")
 
     # ---- output ----------------------------------------------------------------------
     @hookimpl
@@ -326,10 +285,8 @@ class EHD(Plugin):
                                  "V m-1", "mean field component along the applied field in "
                                           "the drop's core (r < r_eq / 2)")
         # circulation of the top-right quadrant of the drop (negative: clockwise)
-        grad_v = np.zeros((nbrs.offsets.shape[0] - 1, 2, 2))
-        velocity_gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                          state.info["b_all"], state.v, grad_v)
-        omega = grad_v[:nf, 1, 0] - grad_v[:nf, 0, 1]
+        grad_v = op.gradient(state, nbrs, state.v, self._grad_v, over="all")
+        omega = grad_v[:, 1, 0] - grad_v[:, 0, 1]
         quad = (d[:, 0] > 0) & (d[:, 1] > 0)
         out["quadrant_circulation"] = (float((omega[inside][quad] * w[quad]).sum()), "m2 s-1",
                                        "sum of V omega over the drop's top-right quadrant "

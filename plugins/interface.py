@@ -1,11 +1,10 @@
 """``interface``: records diagnostics of the dispersed phase (drop or bubble) each output:
 area, centroid, major/minor diameters, deformation, the pressure jump across the
 interface, the mean velocity of the dispersed phase (volume-weighted: ``drop_velocity_y``
-is a bubble's rise velocity), its spurious-current capillary number, and its shape and
-topology: the circularity and perimeter from the 0.5 contour of the phase indicator
-interpolated on a grid of dx/2, and the number of connected pieces (particles of the phase
-joined by neighbour pairs closer than ``piece_distance`` dx). It computes nothing during
-the step."""
+is a bubble's rise velocity), and its shape and topology: the circularity and perimeter
+from the 0.5 contour of the phase indicator interpolated on a grid of dx/2, and the number
+of connected pieces (particles of the phase joined by neighbour pairs closer than
+``piece_distance`` dx). It computes nothing during the step."""
 
 from __future__ import annotations
 
@@ -22,7 +21,8 @@ class Interface(Plugin):
 
     ``radius`` (m): nominal drop radius for the pressure jump (None: from the area);
     ``band`` (in units of h, default 3): how far from the interface pressure is sampled;
-    ``gamma`` (N m-1): for the capillary number (None: taken from ``surface_tension``);
+    ``gamma`` (N m-1): for a capillary number ``mu_max |v|max / gamma`` in a scene without
+    the ``surface_tension`` plugin (which reports it itself; None: none here);
     ``piece_distance`` (in units of dx, default 1.5): particles of the phase closer than
     this belong to the same piece; ``contour_smoothing`` (in units of h, default 2): the
     smoothing length of the phase indicator whose 0.5 contour gives the circularity and
@@ -65,11 +65,7 @@ class Interface(Plugin):
     def sph_configure(self, scene, state):
         self._disp = scene.dispersed
         self._mu = max(f.mu for f in scene.fluids)
-        if self.gamma is None:
-            st = scene.plugin("surface_tension")
-            self._gamma = st.gamma if st is not None else 0.0
-        else:
-            self._gamma = self.gamma
+        self._gamma = 0.0 if self.gamma is None else self.gamma
 
     @hookimpl
     def sph_diagnostics(self, state, nbrs):

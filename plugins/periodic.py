@@ -28,12 +28,13 @@ class Periodic(Plugin):
     def params(self):
         return {"axes": list(self.axes)}
 
-    def sides(self):
-        out = []
+    @hookimpl
+    def sph_sides(self, scene):
+        out = {}
         if "x" in self.axes:
-            out += ["left", "right"]
+            out.update(left="periodic", right="periodic")
         if "y" in self.axes:
-            out += ["bottom", "top"]
+            out.update(bottom="periodic", top="periodic")
         return out
 
     @hookimpl

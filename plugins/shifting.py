@@ -19,10 +19,21 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
-from sphframe.operators import velocity_gradient
 from sphframe.plugin import Plugin
 from sphframe.scene import check_flag, check_number
+
+
+@nb.njit(cache=True, inline="always")
+def _add_capped(dr, i, sx, sy, cap):
+    """``dr_i += (sx, sy)``, shortened to length ``cap`` if longer."""
+    m = np.sqrt(sx * sx + sy * sy)
+    if m > cap:
+        sx *= cap / m
+        sy *= cap / m
+    dr[i, 0] += sx
+    dr[i, 1] += sy
 
 
 @nb.njit(parallel=True, cache=True)
@@ -43,12 +54,7 @@ def shift_kernel(offsets, j, rx, ry, coef, cap, dr):
         r0 = rsum / cnt if cnt > 0 else 0.0
         sx *= coef * r0 * r0
         sy *= coef * r0 * r0
-        m = np.sqrt(sx * sx + sy * sy)
-        if m > cap:
-            sx *= cap / m
-            sy *= cap / m
-        dr[i, 0] += sx
-        dr[i, 1] += sy
+        _add_capped(dr, i, sx, sy, cap)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -62,14 +68,7 @@ def fickian_kernel(offsets, j, rx, ry, f, vol, v, coef, cap, dr):
             gx += c * rx[k]
             gy += c * ry[k]
         s = -coef * np.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
-        sx = s * gx
-        sy = s * gy
-        m = np.sqrt(sx * sx + sy * sy)
-        if m > cap:
-            sx *= cap / m
-            sy *= cap / m
-        dr[i, 0] += sx
-        dr[i, 1] += sy
+        _add_capped(dr, i, s * gx, s * gy, cap)
 
 
 class Shifting(Plugin):
@@ -92,6 +91,7 @@ class Shifting(Plugin):
         self.max_fraction = check_number("shifting", "max_fraction", max_fraction, lo=0.0,
                                          hi=1.0, lo_open=True)
         self._grad_v = None             # buffers of the velocity correction, made once
+        self.requires = ("correction_all",) if self.correct_velocity else ()
 
     def params(self):
         out = {"kind": self.kind, "max_fraction": self.max_fraction,
@@ -108,8 +108,7 @@ class Shifting(Plugin):
             if self._grad_v is None:
                 self._grad_v = np.empty((nf, 2, 2))
                 self._dv = np.empty((nf, 2))
-            velocity_gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                              state.info["b_all"], state.v, self._grad_v)
+            op.gradient(state, nbrs, state.v, self._grad_v, over="all")
             np.einsum("iml,il->im", self._grad_v, dr, out=self._dv)
             state.v[:nf] += self._dv
 

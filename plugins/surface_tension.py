@@ -13,10 +13,11 @@ a uniform neighbourhood has a gradient at round-off. 0.05/h keeps the inner part
 band, where ``n`` is well defined, and drops its fringes, where a few stray neighbours
 would set the direction (the spurious-current source the paper names in section 5.1).
 
-With ``balanced=True`` (default) the force enters the projection in the pressure's own
-discrete form (hook ``sph_balanced_forces``, at the intermediate positions ``x*``): the
-pressure equation gets the source ``2 sum_j V_j F_ij c_ij gamma kappa_ij (C_i - C_j)`` and
-the corrector the acceleration ``B_i sum_j V_j gamma kappa_ij (C_j - C_i) c_ij F_ij r_ij``,
+With ``balanced=True`` (default) the force is handed to the core as the interfacial
+potential ``(gamma kappa, C)`` (hook ``sph_interfacial_potentials``, at the intermediate
+positions ``x*``), which the core applies with the pressure's own operators: the pressure
+equation gets the source ``2 sum_j V_j F_ij c_ij gamma kappa_ij (C_i - C_j)`` and the
+corrector the acceleration ``B_i sum_j V_j gamma kappa_ij (C_j - C_i) c_ij F_ij r_ij``,
 with the projection's per-pair ``c_ij = 1/rho_ij`` and ``kappa_ij`` the mean curvature of
 the pair (of the one that has one). For a uniform curvature ``p = gamma kappa C`` then
 cancels it exactly, whatever the density ratio and wherever the pair densities put the
@@ -26,7 +27,7 @@ between the divergence of the source and the pressure gradient, which at a densi
 puts a spurious pressure dip on the heavy side of the interface.)
 
 ``balanced=False`` adds the force in ``sph_forces``, and so does a scheme that never calls
-``sph_balanced_forces`` (``paper``). Then with ``density_weighted=True`` the force is
+``sph_interfacial_potentials`` (``paper``). Then with ``density_weighted=True`` the force is
 divided by the mean of the two densities, not by the particle's own (Brackbill's density
 scaling): at density ratio 1000 the light phase is not flung by the full capillary force.
 A scheme that asks for the particle's own density (``paper``, eq. 19) gets that. For equal
@@ -36,7 +37,9 @@ Time-step limit: ``0.25 sqrt(rho_min h^3 / (2 pi gamma))``.
 
 Energy budget: the diagnostic ``surface_energy`` is ``gamma sum_i V_i |grad C_i|`` (J m-1)
 with the colour and its gradient at the positions of the record: ``gamma`` times the
-interface length, as ``|grad C|`` integrates to one across the interface.
+interface length, as ``|grad C|`` integrates to one across the interface. The diagnostic
+``capillary_number`` is ``mu_max |v|max / gamma`` (the spurious-current measure of a drop
+at rest).
 """
 
 from __future__ import annotations
@@ -45,21 +48,14 @@ import math
 
 import numpy as np
 
+from sphframe import diagnostics as dg
+from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
-from sphframe.kernel import w0
-from sphframe.operators import gradient, shepard
 from sphframe.plugin import Plugin
 from sphframe.scene import check_flag, check_number
 from sphframe.state import FieldSpec
 
-from ._surface_tension_kernels import (
-    csf_acceleration,
-    csf_pair_acceleration,
-    csf_pair_source,
-    curvature,
-    smooth_curvature,
-    unit_normals,
-)
+from ._surface_tension_kernels import csf_acceleration, curvature, normal_weights, unit_normals
 
 
 class SurfaceTension(Plugin):
@@ -67,6 +63,7 @@ class SurfaceTension(Plugin):
 
     name = "surface_tension"
     provides = ("colour", "colour_gradient", "normal", "curvature")
+    requires = ("correction_fluid",)
 
     def __init__(self, gamma=0.0728, normal_threshold=0.05, density_weighted=True,
                  balanced=True):
@@ -120,7 +117,9 @@ class SurfaceTension(Plugin):
         self._rho_ref = (np.full(nf, 0.5 * (rho[dispersed].mean() + rho[~dispersed].mean()))
                          if self.density_weighted and not own else state.rho)
         self._h = state.h
-        self._w0 = w0(state.h)
+        self._phi = np.zeros(state.n)
+        self._weight = np.zeros(state.n)
+        self._mu = max(f.mu for f in scene.fluids)
 
     @hookimpl
     def sph_auxiliary(self, state, nbrs):
@@ -128,15 +127,14 @@ class SurfaceTension(Plugin):
         ph = state.phase[:nf]
         self._c[:nf] = self._dispersed[ph]
         col = state["colour"]
-        shepard(nbrs.offsets, nbrs.j, nbrs.w, self._w0, self._c, nf, col)
-        grad = state["colour_gradient"]
-        gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                 state.info["b_fluid"], col, nf, grad)
+        op.shepard(state, nbrs, self._c, col)
+        grad = op.gradient(state, nbrs, col, state["colour_gradient"])
         unit_normals(grad, nf, self.normal_threshold / state.h, state["normal"], self._valid)
         curvature(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state["normal"],
                   self._valid, nf, self._kraw)
-        smooth_curvature(nbrs.offsets, nbrs.j, nbrs.w, self._w0, self._kraw,
-                         state["colour_gradient"], self._valid, nf, state["curvature"])
+        # spread over the band: the |grad C|-weighted mean of the reliable curvatures
+        normal_weights(grad, self._valid, nf, self._weight)
+        op.shepard(state, nbrs, self._kraw, state["curvature"], weights=self._weight)
 
     @hookimpl
     def sph_forces(self, state, acc):
@@ -147,37 +145,36 @@ class SurfaceTension(Plugin):
                          self._rho_ref, nf, acc)
 
     @hookimpl
-    def sph_balanced_forces(self, state, nbrs, pair_coef, acc_coef, source, acc):
+    def sph_interfacial_potentials(self, state, nbrs):
         if not self._balanced or self.gamma == 0.0:
-            return
-        nf = state.n_fluid
+            return None
         # colour at x* (the phases travel with the particles); curvature from x^n
-        col = self._col_star
-        shepard(nbrs.offsets, nbrs.j, nbrs.w, self._w0, self._c, nf, col)
-        kap = state["curvature"]
-        csf_pair_source(nbrs.offsets, nbrs.j, nbrs.f, state.vol, pair_coef, kap, col,
-                        self.gamma, nf, source)
-        # the corrector's per-pair coefficients, so that p = gamma kappa C cancels this
-        # acceleration exactly
-        csf_pair_acceleration(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                              acc_coef, kap, col, self.gamma, state.info["b_fluid"], nf, acc)
+        op.shepard(state, nbrs, self._c, self._col_star)
+        np.multiply(state["curvature"], self.gamma, out=self._phi)
+        return [(self._phi, self._col_star)]
 
     @hookimpl
     def sph_diagnostics(self, state, nbrs):
         nf = state.n_fluid
         self._c[:nf] = self._dispersed[state.phase[:nf]]
         col = self._col_star                        # scratch: colour of these positions
-        shepard(nbrs.offsets, nbrs.j, nbrs.w, self._w0, self._c, nf, col)
-        grad = self._grad_diag
-        gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol,
-                 state.info["b_fluid"], col, nf, grad)
-        length = float((state.vol[:nf] * np.hypot(grad[:nf, 0], grad[:nf, 1])).sum())
-        return {"surface_energy": (self.gamma * length, "J m-1",
-                                   "gamma times the interface length, gamma sum V |grad C|")}
+        op.shepard(state, nbrs, self._c, col)
+        grad = op.gradient(state, nbrs, col, self._grad_diag)
+        length = float((state.vol[:nf] * np.hypot(grad[:, 0], grad[:, 1])).sum())
+        out = {"surface_energy": (self.gamma * length, "J m-1",
+                                  "gamma times the interface length, gamma sum V |grad C|")}
+        if self.gamma > 0:
+            v = state.v[:nf]
+            vmax = float(np.sqrt((v * v).sum(axis=1).max()))
+            out["capillary_number"] = (dg.capillary_number(self._mu, vmax, self.gamma), "1",
+                                       "spurious-current capillary number mu |v|max / gamma")
+        return out
 
     @hookimpl
     def sph_dt_limit(self):
         if self.gamma == 0.0:
             return None
         return (0.25 * math.sqrt(self._rho_min * self._h**3 / (2 * math.pi * self.gamma)),
-                "surface tension (0.25 sqrt(rho h^3 / (2 pi gamma)))")
+                "surface tension (0.25 sqrt(rho h^3 / (2 pi gamma)))",
+                "the capillary time-step limit dominates; reduce dx or gamma, or check the "
+                "density ratio of the phases")

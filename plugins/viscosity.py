@@ -1,6 +1,14 @@
 """``viscosity``: Newtonian viscous force ``div(mu (grad v + grad v^T))`` for
 incompressible flow, i.e. ``mu lap v``, with harmonic averaging of ``mu`` across interfaces.
 
+The ``mu_ij``-weighted Laplacian of the velocity (:func:`sphframe.operators.laplacian`
+with the row factor ``4 / tr a_i``, not eq. 8/9's ``8 / (2 + tr a_i)``, its first-order
+expansion about ``tr a = 2``: ``4 / tr a`` makes the operator exact for ``|x|^2`` on any
+neighbourhood and removes the 0.5 % bias eq. 9 keeps on a lattice, where ``tr a = 1.98``,
+which set a floor under the Poiseuille and Couette errors). At a wall the velocity's
+condition (stated by the wall plugin: no-slip or free-slip, the wall's velocity) enters
+by the mirror through the wall plane, exact for a linear profile.
+
 Time-step limit ``0.125 h^2 rho_min / mu_max`` (paper section 4 and Morris et al. 1997).
 
 Energy budget: each step adds ``-dt m_i a_i . (v_i + v_i') / 2`` (the work of the viscous
@@ -15,12 +23,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_flag
 from sphframe.state import FieldSpec
 
-from ._viscosity_kernels import transpose_stress_acceleration, viscous_acceleration
+from ._viscosity_kernels import transpose_stress
 
 
 class Viscosity(Plugin):
@@ -35,6 +44,8 @@ class Viscosity(Plugin):
 
     def __init__(self, full_stress=True):
         self.full_stress = check_flag("viscosity", "full_stress", full_stress)
+        self.requires = ("moment_trace",) + (("correction_fluid",) if self.full_stress
+                                             else ())
 
     def params(self):
         return {"full_stress": self.full_stress}
@@ -62,33 +73,33 @@ class Viscosity(Plugin):
         self._varying = len({f.mu for f in scene.fluids}) > 1
         self._limit = 0.125 * state.h**2 * min(f.rho for f in scene.fluids) / max(
             f.mu for f in scene.fluids)
-        self._acc = np.zeros((nf, 2))
-        self._acc_t = np.zeros((nf, 2))
-        self._v_seen = np.zeros((nf, 2))
+        dim = state.dim
+        self._acc = np.zeros((nf, dim))
+        self._acc_t = np.zeros((nf, dim))
+        self._grad_v = np.zeros((nf, dim, dim))
+        self._grad_mu = np.zeros((nf, dim))
+        self._mu_ij = np.empty(0)
+        self._v_seen = np.zeros((nf, dim))
         self._power = np.zeros(nf)
-        if not state.has("wall_normal"):
-            self._wall = (np.zeros((state.n, 2)), np.zeros(state.n),
-                          np.zeros(state.n, dtype=np.int64))
-        else:
-            self._wall = (state["wall_normal"], state["wall_offset"], state["wall_slip"])
+        # the velocity's wall condition (None without walls)
+        self._bc = state.boundary("v")
 
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
-        wn, wo, ws = self._wall
         nf = state.n_fluid
-        own = self._acc
-        own[:] = 0.0
-        viscous_acceleration(nbrs.offsets, nbrs.j, nbrs.f, state.vol, state.x, state.v,
-                             state["mu"], state.rho, state.info["tr_a"], nf,
-                             wn, wo, ws, 0.5 * state.dx, own)
+        if self._mu_ij.shape[0] < nbrs.n_pairs:
+            self._mu_ij = np.empty(int(nbrs.n_pairs * 1.2) + 16)
+        mu = state["mu"]
+        mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
+        own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
+                           divide=state.rho)
         acc += own
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
+            gv = op.gradient(state, nbrs, state.v, self._grad_v)
+            gm = op.gradient(state, nbrs, mu, self._grad_mu)
             t = self._acc_t
-            t[:] = 0.0
-            transpose_stress_acceleration(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f,
-                                          state.vol, state.v, state["mu"], state.rho,
-                                          state.info["b_fluid"], nf, t)
+            transpose_stress(gv, gm, state.rho, t)
             acc += t
             own += t
         self._v_seen[:] = state.v[:nf]              # booked after the step
@@ -116,4 +127,5 @@ class Viscosity(Plugin):
 
     @hookimpl
     def sph_dt_limit(self):
-        return self._limit, "viscosity (0.125 h^2 rho/mu)"
+        return (self._limit, "viscosity (0.125 h^2 rho/mu)",
+                "the viscous limit dominates; a lower viscosity or coarser dx relaxes it")

@@ -1,22 +1,24 @@
 """``walls``: layers of fixed dummy particles beyond chosen sides of the domain.
 
-Per side: ``"no-slip"`` or ``"free-slip"``, optionally a tangential wall velocity (a moving
-wall, e.g. for Couette flow). Dummy particles fill the ``2h`` support (4 layers for
-``h = 1.6 dx``). Each carries the wall's inward normal, the wall-plane offset and the slip
-type, read by the viscous term to build mirror velocities pair by pair (Morris et al.
-1997: a linear profile extends exactly through the wall), and its prescribed velocity,
-read by the pressure projection (Neumann condition in flux form, see
-:func:`sphframe.poisson.flux_divergence`).
+Walls are geometry and the velocity's condition: per side ``"no-slip"`` or
+``"free-slip"``, optionally a tangential wall velocity (a moving wall, e.g. for Couette
+flow). Dummy particles fill the ``2h`` support (4 layers for ``h = 1.6 dx``); each carries
+its side and its prescribed velocity, read by the pressure projection (Neumann condition in
+flux form, see :func:`sphframe.poisson.flux_divergence`). The velocity's condition is
+stated through ``sph_boundary_conditions`` (no-slip: ``Dirichlet(wall velocity)``,
+free-slip: ``Slip(wall velocity)``); the viscous term applies it by mirroring pair by pair
+(Morris et al. 1997: a linear profile extends exactly through the wall). Every other
+field's conditions belong to the physics that owns the field (a temperature, a potential).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from sphframe.boundary import Dirichlet, Slip
 from sphframe.geometry import SIDE_AXIS, SIDES, wall_layers, wall_particles
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
-from sphframe.state import FieldSpec
 
 KINDS = {"no-slip": 0, "free-slip": 1}
 
@@ -65,42 +67,22 @@ class Walls(Plugin):
         return {"sides": self.kinds,
                 "velocity": {s: v.tolist() for s, v in self.velocity.items()}}
 
-    def sides(self):
-        return list(self.kinds)
+    @hookimpl
+    def sph_sides(self, scene):
+        return dict.fromkeys(self.kinds, "wall")
 
     @hookimpl
-    def sph_declare_fields(self, scene):
-        return [
-            FieldSpec("wall_normal", (2,), units="1", long_name="inward wall normal",
-                      owner=self.name),
-            FieldSpec("wall_offset", (), units="m", long_name="wall plane offset n.x",
-                      owner=self.name),
-            FieldSpec("wall_slip", (), dtype="i8", long_name="0 no-slip, 1 free-slip",
-                      owner=self.name),
-        ]
+    def sph_boundary_conditions(self, scene):
+        cond = {"no-slip": Dirichlet, "free-slip": Slip}
+        return {"v": {s: cond[k](tuple(self.velocity.get(s, (0.0, 0.0))))
+                      for s, k in self.kinds.items()}}
 
     @hookimpl
     def sph_boundary_particles(self, scene, dx, h):
         layers = wall_layers(h, dx)
         x, side_index = wall_particles(scene.domain, dx, layers, set(self.kinds))
-        m = x.shape[0]
-        normal = np.zeros((m, 2))
-        offset = np.zeros(m)
-        slip = np.zeros(m, dtype=np.int64)
-        v = np.zeros((m, 2))
-        lo, hi = scene.domain.lo, scene.domain.hi
+        v = np.zeros((x.shape[0], 2))
         for k, side in enumerate(SIDES):
-            sel = side_index == k
-            if not np.any(sel):
-                continue
-            axis, sign = SIDE_AXIS[side]
-            nvec = np.zeros(2)
-            nvec[axis] = -sign                      # points into the fluid
-            plane = hi[axis] if sign > 0 else lo[axis]
-            normal[sel] = nvec
-            offset[sel] = nvec[axis] * plane        # n . x_plane
-            slip[sel] = KINDS[self.kinds[side]]
             if side in self.velocity:
-                v[sel] = self.velocity[side]
-        return {"x": x, "v": v,
-                "fields": {"wall_normal": normal, "wall_offset": offset, "wall_slip": slip}}
+                v[side_index == k] = self.velocity[side]
+        return {"x": x, "v": v, "side": side_index}

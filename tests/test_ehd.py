@@ -115,7 +115,7 @@ def test_scene_without_ehd_never_touches_the_potential(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("potential solve called in a scene without ehd")
 
-    monkeypatch.setattr(ehd, "assemble", boom)
+    monkeypatch.setattr(ehd.op.EllipticSolver, "solve", boom)
     monkeypatch.setattr(ehd.EHD, "sph_auxiliary", boom)
     sim = Simulation(laplace_scene(20))
     called = []
