@@ -1,0 +1,367 @@
+"""Heat transfer with Boussinesq buoyancy: a third-party sphframe plugin.
+
+Installed with this package it is found through the entry point ``heat`` of the group
+``sphframe.plugins``: ``Scene(physics=["viscosity", Heat(...)])``. It uses only the public
+contract: its own fields (``FieldSpec``), the core quantity ``moment_trace`` and
+``correction_fluid`` (``requires``), the operators of :mod:`sphframe.operators`, its own
+wall conditions through ``sph_boundary_conditions`` (:mod:`sphframe.boundary`) and its own
+numba kernels (:mod:`sphframe_heat._kernels`).
+
+Physics, per unit depth (2D):
+
+* the temperature ``T`` (K) is carried by the particles (a Lagrangian field is advected
+  with them); shifting moves particles without advecting, so ``T`` is carried to the
+  shifted position by ``grad T . dr``;
+* diffusion ``rho c_p dT/dt = div(k grad T)``, explicit, with each fluid's conductivity
+  ``k`` and heat capacity ``c_p``, ``k_ij`` the harmonic mean across interfaces (flux
+  continuity; ``mean="path"`` places the interface by the particles' distances to it).
+  The pair-form Laplacian conserves heat exactly (round-off) but errs, on particles the
+  flow has disordered, by the first moment of the distribution times ``grad T``: a
+  spurious source in a field with a mean gradient (between plates at Ra = 1500 it turns
+  a decaying perturbation into a growing one). ``consistent=True`` removes that part of
+  each pair's difference (exact for linear fields on any distribution), which is right
+  for one conductivity but not across a conductivity jump, where ``grad T`` is one-sided
+  and the removed part is a heat sink (a hot drop with ``k`` 4 times the bulk's loses
+  more heat than it had). ``consistent="auto"`` (default): on with one conductivity,
+  off with several;
+* Boussinesq buoyancy, the acceleration ``-beta (T - T0) g``: with it the mean gravity
+  (``rho g``) is only a hydrostatic pressure and needs no gravity plugin. With
+  ``balanced=True`` (default, when the scheme applies balanced forces and ``g`` lies along
+  a non-periodic axis) it is handed to the core as the potential
+  ``(-rho beta (T - T0), g . x)`` (``sph_interfacial_potentials``), which the core applies
+  with the pressure's own operators: a temperature that varies linearly along ``g`` (the
+  conduction profile between plates) is then at rest to round-off, where the same force
+  added in ``sph_forces`` drives a spurious flow of the order of the projection's
+  mismatch (measured between plates at Ra = 2500, 16 particles across, after
+  ``0.2 H^2 / kappa``: ``|v|max = 1e-8 kappa / H`` as a potential, ``0.24 kappa / H`` as a
+  force);
+* walls: ``walls={"bottom": 1.0, "top": 0.0}`` fixes wall temperatures (Dirichlet), a
+  side named ``"insulated"`` or not named has zero flux, ``("flux", q)`` supplies ``q``
+  (W m-2) into the fluid;
+* time-step limit ``diffusion_number h^2 / kappa_max`` with ``kappa = k / (rho c_p)``
+  (0.125 as for the viscous limit);
+* diagnostics: ``heat_content`` (J m-1), ``heat_capacity_total`` (J m-1 K-1),
+  ``heat_content_dispersed`` (J m-1, with a dispersed phase), ``temperature_mean`` (K,
+  volume-weighted), the
+  heat each wall side with a condition supplies (``heat_flow_<side>``, W m-1), the heat
+  the dispersed phase receives across its interface (``interface_heat_flow``, W m-1),
+  and with two opposite walls at different temperatures (plates) the Nusselt numbers:
+  the heat through the hot (``nusselt_hot``) and the cold plate (``nusselt_cold``) over the
+  conductive ``k dT L / D`` (``k`` of the bulk fluid, ``D`` the gap, ``L`` the plate
+  length), and their mean ``nusselt``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphframe import FieldSpec, Plugin, hookimpl
+from sphframe import operators as op
+from sphframe.boundary import CONDITIONS, INSULATED, Dirichlet, Neumann
+from sphframe.geometry import SIDE_AXIS, SIDES
+from sphframe.scene import check_flag, check_number
+
+from ._kernels import advance, buoyancy, phase_heat_flow
+
+__all__ = ["Heat"]
+
+
+def _per_fluid(owner, name, value, lo, lo_open=False):
+    """A number or a ``{fluid name: number}`` mapping, checked (names later)."""
+    if isinstance(value, dict):
+        if not value:
+            raise ValueError(f"{owner}: {name} must be a number or a non-empty "
+                             f"{{fluid: value}} mapping, got {value!r}")
+        return {str(k): check_number(owner, f"{name}['{k}']", v, lo=lo, lo_open=lo_open)
+                for k, v in value.items()}
+    return check_number(owner, name, value, lo=lo, lo_open=lo_open)
+
+
+def _wall_condition(side, value):
+    if isinstance(value, CONDITIONS):
+        return value
+    if isinstance(value, str) and value == "insulated":
+        return INSULATED
+    if isinstance(value, tuple) and len(value) == 2 and value[0] == "flux":
+        return Neumann(check_number("heat", f"walls['{side}'] flux", value[1]))
+    return Dirichlet(check_number("heat", f"walls['{side}']", value))
+
+
+class Heat(Plugin):
+    """Temperature field, conduction and Boussinesq buoyancy.
+
+    ``conductivity`` ``k`` (W m-1 K-1, > 0) and ``heat_capacity`` ``c_p`` (J kg-1 K-1, > 0):
+    numbers or ``{fluid: value}`` for every fluid; ``initial`` (K): a number,
+    ``{fluid: T}`` or ``f(x) -> T`` on the fluid positions; ``walls``: side -> wall
+    temperature (K), ``"insulated"``, ``("flux", q)`` or a condition of
+    :mod:`sphframe.boundary`; ``expansion`` ``beta`` (K-1, >= 0, per fluid or one number),
+    ``reference`` ``T0`` (K) and ``gravity`` ``g`` (m s-2) of the buoyancy ``-beta (T - T0)
+    g``; ``balanced``: the buoyancy as a potential the pressure balances (see the module
+    docstring); ``mean``: ``"harmonic"`` or ``"path"``; ``consistent``: True, False or
+    ``"auto"`` (see the module docstring); ``diffusion_number`` in (0, 0.5];
+    ``correct_shifting``: carry ``T`` along the shifting displacement.
+    """
+
+    name = "heat"
+    provides = ("T",)
+    requires = ("moment_trace", "correction_fluid")
+
+    def __init__(self, conductivity, heat_capacity=1.0, initial=0.0, walls=None,
+                 expansion=0.0, reference=0.0, gravity=(0.0, -9.81), balanced=True,
+                 mean="harmonic", consistent="auto", diffusion_number=0.125,
+                 correct_shifting=True):
+        self.conductivity = _per_fluid("heat", "conductivity", conductivity, 0.0, True)
+        self.heat_capacity = _per_fluid("heat", "heat_capacity", heat_capacity, 0.0, True)
+        self.expansion = _per_fluid("heat", "expansion", expansion, 0.0)
+        if callable(initial):
+            self.initial = initial
+        else:
+            self.initial = _per_fluid("heat", "initial", initial, None)
+        if walls is not None and not isinstance(walls, dict):
+            raise ValueError(f"heat: walls must map sides to a temperature (K), 'insulated' "
+                             f"or ('flux', q); got {walls!r}")
+        self.walls = {}
+        for side, value in (walls or {}).items():
+            if side not in SIDES:
+                raise ValueError(f"heat: walls side must be one of {list(SIDES)}, "
+                                 f"got {side!r}")
+            self.walls[side] = _wall_condition(side, value)
+        self.reference = check_number("heat", "reference", reference)
+        try:
+            self.gravity = np.array([float(c) for c in gravity])
+        except (TypeError, ValueError):
+            raise ValueError(f"heat: gravity must be a vector (m s-2), got {gravity!r}") \
+                from None
+        if not np.all(np.isfinite(self.gravity)):
+            raise ValueError(f"heat: gravity must be finite, got {gravity!r}")
+        if mean not in ("harmonic", "path"):
+            raise ValueError(f"heat: mean must be 'harmonic' or 'path', got {mean!r}")
+        self.mean = mean
+        self.diffusion_number = check_number("heat", "diffusion_number", diffusion_number,
+                                             lo=0.0, hi=0.5, lo_open=True)
+        self.correct_shifting = check_flag("heat", "correct_shifting", correct_shifting)
+        self.balanced = check_flag("heat", "balanced", balanced)
+        self.consistent = (consistent if consistent == "auto"
+                           else check_flag("heat", "consistent", consistent))
+
+    def params(self):
+        def show(v):
+            return v if not callable(v) else getattr(v, "__name__", "function")
+
+        return {"conductivity": self.conductivity, "heat_capacity": self.heat_capacity,
+                "initial": show(self.initial), "expansion": self.expansion,
+                "reference": self.reference, "gravity": self.gravity.tolist(),
+                "walls": {s: repr(c) for s, c in self.walls.items()}, "mean": self.mean,
+                "balanced": self.balanced, "consistent": self.consistent,
+                "diffusion_number": self.diffusion_number,
+                "units": {"conductivity": "W m-1 K-1", "heat_capacity": "J kg-1 K-1",
+                          "T": "K", "expansion": "K-1"}}
+
+    # ---- construction ----------------------------------------------------------------
+    def _by_fluid(self, scene, name, value):
+        names = [f.name for f in scene.fluids]
+        if not isinstance(value, dict):
+            return np.full(len(names), float(value))
+        missing = [n for n in names if n not in value]
+        unknown = [k for k in value if k not in names]
+        if missing or unknown:
+            raise ValueError(f"heat: {name} must give every fluid of the scene {names}; "
+                             f"missing {missing}, unknown {unknown}")
+        return np.array([value[n] for n in names])
+
+    @hookimpl
+    def sph_validate(self, scene):
+        for name in ("conductivity", "heat_capacity", "expansion"):
+            self._by_fluid(scene, name, getattr(self, name))
+        if not callable(self.initial):
+            self._by_fluid(scene, "initial", self.initial)
+        if self.gravity.shape != (scene.domain.lo.shape[0],):
+            raise ValueError(f"heat: gravity must have {scene.domain.lo.shape[0]} "
+                             f"components, got {self.gravity.tolist()}")
+
+    @hookimpl
+    def sph_declare_fields(self, scene):
+        return [FieldSpec("T", (), units="K", long_name="temperature", saved=True,
+                          owner=self.name, history_name="temperature"),
+                FieldSpec("conductivity", (), units="W m-1 K-1",
+                          long_name="thermal conductivity", owner=self.name),
+                FieldSpec("heat_capacity", (), units="J m-3 K-1",
+                          long_name="volumetric heat capacity rho c_p", owner=self.name)]
+
+    @hookimpl
+    def sph_boundary_conditions(self, scene):
+        return {"T": dict(self.walls)} if self.walls else None
+
+    @hookimpl
+    def sph_configure(self, scene, state, scheme):
+        nf, n, dim = state.n_fluid, state.n, state.dim
+        ph = state.phase[:nf]
+        rho = np.array([f.rho for f in scene.fluids])
+        k = self._by_fluid(scene, "conductivity", self.conductivity)
+        rc = rho * self._by_fluid(scene, "heat_capacity", self.heat_capacity)
+        beta = self._by_fluid(scene, "expansion", self.expansion)
+        bulk = next(i for i, f in enumerate(scene.fluids) if f.region is None)
+        state["conductivity"][:nf] = k[ph]
+        state["conductivity"][nf:] = k[bulk]
+        state["heat_capacity"][:nf] = rc[ph]
+        state["heat_capacity"][nf:] = rc[bulk]
+        self._beta = beta[ph]
+        self._rho_beta = np.zeros(n)
+        self._rho_beta[:nf] = rho[ph] * beta[ph]
+        # the potential form needs the geopotential g . x continuous: g along open axes
+        periodic = [SIDE_AXIS[s][0] for s, kind in scene.side_kinds.items()
+                    if kind == "periodic"]
+        along_open = all(self.gravity[a] == 0.0 for a in set(periodic))
+        self._balanced = (self.balanced and getattr(scheme, "balanced_forces", True)
+                          and along_open and bool(np.any(beta > 0.0)))
+        self._phi = np.zeros(n)
+        self._geo = np.zeros(n)
+        self._g_norm = float(np.linalg.norm(self.gravity))
+        self._h = state.h
+        t = state["T"]
+        if callable(self.initial):
+            t0 = np.asarray(self.initial(state.x[:nf].copy()), dtype=float)
+            if t0.shape != (nf,) or not np.all(np.isfinite(t0)):
+                raise ValueError(f"heat: initial must return {nf} finite temperatures, got "
+                                 f"shape {t0.shape}")
+            t[:nf] = t0
+        else:
+            t[:nf] = self._by_fluid(scene, "initial", self.initial)[ph]
+        self._bc = state.boundary("T")
+        self._limit = self.diffusion_number * state.h ** 2 * float((rc / k).min())
+        self._rate = np.zeros(nf)
+        self._grad = np.zeros((nf, dim))
+        self._lap = np.zeros(nf)
+        self._lap0 = np.zeros(nf)
+        self._flow = np.zeros(nf)
+        self._row = np.zeros(nf)
+        self._kij = np.empty(0)
+        self._dist = np.full(nf, np.inf)
+        self._multi = len(set(k.tolist())) > 1
+        self._consistent = (not self._multi) if self.consistent == "auto" else self.consistent
+        self._inside = scene.dispersed[state.phase]
+        self._k_ref = float(k[bulk])
+        self._plates = self._find_plates(scene)
+
+    def _find_plates(self, scene):
+        """(hot side, cold side, gap, plate length) for two opposite walls at different
+        temperatures, else None."""
+        fixed = {s: c.value for s, c in self.walls.items() if isinstance(c, Dirichlet)}
+        for axis in (0, 1):
+            lo_side, hi_side = (s for s in SIDES if SIDE_AXIS[s][0] == axis)
+            if lo_side in fixed and hi_side in fixed and fixed[lo_side] != fixed[hi_side]:
+                hot, cold = ((lo_side, hi_side) if fixed[lo_side] > fixed[hi_side]
+                             else (hi_side, lo_side))
+                size = scene.domain.hi - scene.domain.lo
+                return hot, cold, float(size[axis]), float(size[1 - axis]), \
+                    abs(float(fixed[hot]) - float(fixed[cold]))
+        return None
+
+    # ---- every step ------------------------------------------------------------------
+    def _pairs(self, state, nbrs):
+        """Per-pair conductivities at the positions of ``nbrs``."""
+        if self._kij.shape[0] < nbrs.n_pairs:
+            self._kij = np.empty(int(nbrs.n_pairs * 1.2) + 16)
+        if self.mean == "path" and self._multi:
+            op.interface_distance(state, nbrs, state.phase, self._dist)
+        return op.pair_mean(state, nbrs, state["conductivity"], self._kij, mean=self.mean,
+                            distance=self._dist if self.mean == "path" else None)
+
+    @hookimpl
+    def sph_forces(self, state, nbrs, acc):
+        nf = state.n_fluid
+        t = state["T"]
+        kij = self._pairs(state, nbrs)
+        op.laplacian(state, nbrs, t, self._rate, coef=kij, bc=self._bc,
+                     divide=state["heat_capacity"], consistent=self._consistent,
+                     work=self._grad)
+        if self.correct_shifting and not self._consistent:
+            op.gradient(state, nbrs, t, self._grad)
+        if not self._balanced:
+            buoyancy(t, self._beta, self.reference, self.gravity, nf, acc)
+
+    @hookimpl
+    def sph_interfacial_potentials(self, state):
+        if not self._balanced:
+            return None
+        nf = state.n_fluid
+        phi = self._phi
+        np.subtract(state["T"][:nf], self.reference, out=phi[:nf])
+        phi[:nf] *= -self._rho_beta[:nf]
+        np.dot(state.x, self.gravity, out=self._geo)
+        return [(phi, self._geo, "arithmetic")]
+
+    @hookimpl
+    def sph_after_step(self, state):
+        advance(state["T"], self._rate, state.dt, self._grad, state.dr,
+                self.correct_shifting, state.n_fluid)
+
+    @hookimpl
+    def sph_dt_limit(self, state):
+        out = [(self._limit, "heat diffusion (0.125 h^2 rho c_p / k)",
+                "the heat-diffusion limit dominates; a lower conductivity or coarser dx "
+                "relaxes it")]
+        if self._balanced:
+            # the buoyancy is not in the forces the core's force limit sees
+            nf = state.n_fluid
+            a = float(np.abs(self._beta * (state["T"][:nf] - self.reference)).max())
+            a *= self._g_norm
+            if a > 0.0:
+                out.append((0.25 * np.sqrt(self._h / a), "buoyancy (0.25 sqrt(h/|a|))",
+                            "the buoyancy limit dominates; a smaller expansion or "
+                            "temperature difference relaxes it"))
+        return min(out, key=lambda c: c[0])
+
+    # ---- output ----------------------------------------------------------------------
+    @hookimpl
+    def sph_diagnostics(self, state, nbrs):
+        nf = state.n_fluid
+        t = state["T"][:nf]
+        vol = state.vol[:nf]
+        rc = state["heat_capacity"][:nf]
+        out = {"heat_content": (float((vol * rc * t).sum()), "J m-1",
+                                "sum of V rho c_p T over the fluid"),
+               "temperature_mean": (float((vol * t).sum() / vol.sum()), "K",
+                                    "volume-weighted mean temperature"),
+               "heat_capacity_total": (float((vol * rc).sum()), "J m-1 K-1",
+                                       "sum of V rho c_p over the fluid (heat_content over "
+                                       "it is the temperature at equilibrium)")}
+        kij = self._pairs(state, nbrs)
+        flows = {}
+        if self._bc is not None:
+            # each side's wall pairs: the Laplacian with that side's condition alone minus
+            # the one with every wall pair dropped
+            op.laplacian(state, nbrs, state["T"], self._lap0, coef=kij)
+            for side in self.walls:
+                op.laplacian(state, nbrs, state["T"], self._lap, coef=kij,
+                             bc=self._bc.only(side))
+                flows[side] = float((vol * (self._lap - self._lap0)).sum())
+                out[f"heat_flow_{side}"] = (flows[side], "W m-1",
+                                            f"heat the {side} wall supplies to the fluid")
+        if np.any(self._inside[:nf]):
+            ins = self._inside[:nf]
+            out["heat_content_dispersed"] = (float((vol * rc * t)[ins].sum()), "J m-1",
+                                             "sum of V rho c_p T over the dispersed phase")
+            row = self._row
+            np.divide(4.0, state.quantity("moment_trace"), out=row)
+            phase_heat_flow(nbrs.offsets, nbrs.j, nbrs.f, state.vol, kij, state["T"],
+                            self._inside, row, nf, self._flow)
+            out["interface_heat_flow"] = (float(self._flow.sum()), "W m-1",
+                                          "heat the dispersed phase receives across its "
+                                          "interface")
+        if self._plates is not None:
+            hot, cold, gap, length, dtemp = self._plates
+            ref = self._k_ref * dtemp * length / gap
+            nu_hot, nu_cold = flows[hot] / ref, -flows[cold] / ref
+            out["nusselt_hot"] = (nu_hot, "1", "heat through the hot plate over k dT L / D")
+            out["nusselt_cold"] = (nu_cold, "1", "heat through the cold plate over k dT L / D")
+            out["nusselt"] = (0.5 * (nu_hot + nu_cold), "1",
+                              "mean of the hot and cold plates' Nusselt numbers")
+        return out
+
+    def conduction_time(self, scene, length):
+        """``length^2 / kappa_max`` (s): the diffusion time over ``length`` (m)."""
+        rho = np.array([f.rho for f in scene.fluids])
+        k = self._by_fluid(scene, "conductivity", self.conductivity)
+        rc = rho * self._by_fluid(scene, "heat_capacity", self.heat_capacity)
+        return length ** 2 / float((k / rc).max())
