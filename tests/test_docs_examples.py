@@ -73,3 +73,20 @@ def test_bubble_examples_run_short(name, argv, tmp_path, monkeypatch, capsys):
     assert ds.drop_velocity_y.values[-1] > 0.1
     assert ds.circularity.values.min() > 0.95 and ds.bubble_pieces.values.max() == 1
     ds.close()
+
+
+def test_readme_test_command_and_ci_install_the_same_packages():
+    """The README's test command and ``.ci/run`` install the same packages (the heat plugin
+    too, whose tests are in the default test paths) and both run ``pytest -q``."""
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"Run the tests:\n\n```bash\n(.*?)```", text, re.S).group(1)
+    readme = set(re.findall(r"pip install (-e \S+)", block))
+    ci = set(re.findall(r"pip install --quiet (-e \S+)", (ROOT / ".ci" / "run").read_text()))
+    assert "-e examples/heat_plugin" in readme, readme
+    assert readme == ci, (readme, ci)
+    assert "pytest -q" in block
+    import tomllib
+
+    paths = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"][
+        "ini_options"]["testpaths"]
+    assert "examples/heat_plugin/tests" in paths
