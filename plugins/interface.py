@@ -21,8 +21,8 @@ class Interface(Plugin):
 
     ``radius`` (m): nominal drop radius for the pressure jump (None: from the area);
     ``band`` (in units of h, default 3): how far from the interface pressure is sampled;
-    ``gamma`` (N m-1): for a capillary number ``mu_max |v|max / gamma`` in a scene without
-    the ``surface_tension`` plugin (which reports it itself; None: none here);
+    ``gamma`` (N m-1): for a capillary number ``mu_max |v|max / gamma`` in a scene whose
+    capillary physics does not report one itself (None: none here);
     ``piece_distance`` (in units of dx, default 1.5): particles of the phase closer than
     this belong to the same piece; ``contour_smoothing`` (in units of h, default 2): the
     smoothing length of the phase indicator whose 0.5 contour gives the circularity and

@@ -70,6 +70,7 @@ INSULATED = Neumann(0.0)
 CONDITIONS = (Dirichlet, Neumann, Slip)
 
 
+@dataclass(frozen=True, eq=False)
 class BoundaryCondition:
     """One field's condition resolved to the particles (arrays of length ``n``; only the
     boundary entries are read).
@@ -82,14 +83,13 @@ class BoundaryCondition:
     particles); ``stated``: side -> the condition as stated.
     """
 
-    def __init__(self, field, kind, value, normal, offset, side, stated):
-        self.field = field
-        self.kind = kind
-        self.value = value
-        self.normal = normal
-        self.offset = offset
-        self.side = side
-        self.stated = stated
+    field: str
+    kind: np.ndarray
+    value: np.ndarray
+    normal: np.ndarray
+    offset: np.ndarray
+    side: np.ndarray
+    stated: dict
 
     def only(self, side: str) -> BoundaryCondition:
         """The same condition on ``side`` alone, every other wall particle dropped: the

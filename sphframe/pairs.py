@@ -48,6 +48,16 @@ def _inv2(a, b, c, d):
     return d * inv, -b * inv, -c * inv, a * inv
 
 
+@nb.njit(cache=True, inline="always")
+def _put_inv2(out, i, axx, axy, ayy):
+    """``out[i]`` = the inverse of the symmetric moment matrix ``[[axx, axy], [axy, ayy]]``."""
+    b00, b01, b10, b11 = _inv2(axx, axy, axy, ayy)
+    out[i, 0, 0] = b00
+    out[i, 0, 1] = b01
+    out[i, 1, 0] = b10
+    out[i, 1, 1] = b11
+
+
 @nb.njit(parallel=True, cache=True)
 def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want_all,
                want_fluid, want_trace):
@@ -80,17 +90,9 @@ def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want
         if want_trace:
             tr_all[i] = axx + ayy
         if want_all:
-            b00, b01, b10, b11 = _inv2(axx, axy, axy, ayy)
-            b_all[i, 0, 0] = b00
-            b_all[i, 0, 1] = b01
-            b_all[i, 1, 0] = b10
-            b_all[i, 1, 1] = b11
+            _put_inv2(b_all, i, axx, axy, ayy)
         if want_fluid:
-            b00, b01, b10, b11 = _inv2(fxx, fxy, fxy, fyy)
-            b_fluid[i, 0, 0] = b00
-            b_fluid[i, 0, 1] = b01
-            b_fluid[i, 1, 0] = b10
-            b_fluid[i, 1, 1] = b11
+            _put_inv2(b_fluid, i, fxx, fxy, fyy)
 
 
 @nb.njit(parallel=True, cache=True)
