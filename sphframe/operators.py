@@ -133,7 +133,7 @@ def divergence(state, nbrs, u, out=None, *, over="all", work=None):
 
 
 def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", divide=None,
-              floor=0.5, consistent=False, work=None):
+              floor=0.5, consistent=False, work=None, row_coef=None):
     """``div(c grad phi)`` at the fluid particles in pair form (see the module docstring).
 
     ``coef``: per-pair ``c_ij`` (:func:`pair_mean`; None: 1). ``bc``: the field's
@@ -148,8 +148,13 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     gradient's shape), which makes the operator exact for linear fields on any particle
     distribution, where the pair sum errs by the distribution's first moment times the
     gradient (a field with a mean gradient on particles that the flow has deformed: a
-    spurious source); not exactly conservative then. ``phi`` (n,) gives ``(n_fluid,)``,
-    ``phi`` (n, m) gives ``(n_fluid, m)``."""
+    spurious source); not exactly conservative then. ``row_coef``: with ``consistent`` and
+    a per-pair ``coef`` that jumps across an interface (a harmonic mean of two
+    conductivities), the per-particle coefficient ``c_i`` (n,) that weighs each pair's
+    linear part instead of ``c_ij``: the correction then removes only the distribution's
+    first moment (zero on a regular lattice) and not the jump of ``c_ij``, across which
+    the gradient is one-sided and the removed part would be a spurious sink or source.
+    ``phi`` (n,) gives ``(n_fluid,)``, ``phi`` (n, m) gives ``(n_fluid, m)``."""
     if norm not in NORMS:
         raise ValueError(f"laplacian: norm must be one of {list(NORMS)}, got {norm!r}")
     tr_a = NONE if norm == "pair" else _quantity(state, "moment_trace",
@@ -162,10 +167,11 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     if consistent:
         g = gradient(state, nbrs, phi, work)
         grad = g.reshape(g.shape[0], u.shape[1], state.dim)
+    rows = NONE if (row_coef is None or not consistent) else np.asarray(row_coef, dtype=float)
     pairs.laplacian(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
-                    res.reshape(res.shape[0], u.shape[1]))
+                    rows, res.reshape(res.shape[0], u.shape[1]))
     return res
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .boundary import DIRICHLET, NEUMANN, SLIP
+from .boundary import DIRICHLET, DROP, NEUMANN, SLIP
 
 #: pair means of :func:`pair_mean` (see there)
 HARMONIC, ARITHMETIC, PATH, PATH_INVERSE, DEFINED = 0, 1, 2, 3, 4
@@ -142,7 +142,7 @@ def wall_distances(x, i, b, normal, offset, floor):
 
 @nb.njit(parallel=True, cache=True)
 def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
-              floor, norm, tr_a, divide, grad, out):
+              floor, norm, tr_a, divide, grad, row_coef, out):
     """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
     (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
     ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``4 / tr a_i`` (:data:`NORM_TRACE`) or
@@ -158,9 +158,16 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
     With ``grad`` (n_query, m, 2) given, the gradient of ``u`` at the rows (corrected, over
     fluid neighbours), each pair's difference loses its linear part, ``u_i - u_j - r_ij .
     grad u_i`` (for a Dirichlet or Neumann wall pair, the mirror's ``(d_i + d_b) n . grad
-    u_i``): the operator is then exact for linear fields on any particle distribution
-    (first-order consistent), where the plain pair sum errs by the distribution's first
-    moment times the gradient; it is no longer exactly conservative.
+    u_i``; a zero-flux wall pair, which drops out of the sum, still gives up its linear
+    part, so that the removed first moment is that of the whole support, walls included,
+    zero on a lattice with its wall layers): the operator is then exact for linear fields
+    on any particle distribution (first-order consistent), where the plain pair sum errs
+    by the distribution's first moment times the gradient; it is no longer exactly
+    conservative. With ``row_coef``
+    (n,) given (length 0: none), a fluid pair's linear part is weighted by the row's own
+    coefficient ``c_i`` instead of ``c_ij``: the correction then removes the
+    distribution's first moment ``sum_j V_j F_ij r_ij`` only (zero on a regular lattice),
+    not the variation of ``c_ij`` across an interface, where ``grad u_i`` is one-sided.
     """
     n = offsets.shape[0] - 1
     m = u.shape[1]
@@ -168,6 +175,7 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
     has_bc = kind.shape[0] > 0
     has_div = divide.shape[0] > 0
     has_grad = grad.shape[0] > 0
+    has_row = row_coef.shape[0] > 0
     for i in nb.prange(n):
         if norm == NORM_TRACE:
             g = 4.0 / tr_a[i]
@@ -188,11 +196,13 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
                 if jj < n_fluid:
                     d = ui - u[jj, c]
                     if has_grad:
-                        d -= gx * rx[k] + gy * ry[k]
+                        lin = gx * rx[k] + gy * ry[k]
+                        if has_row:
+                            s -= vol[jj] * row_coef[i] * f[k] * lin
+                        else:
+                            d -= lin
                 else:
-                    if not has_bc:
-                        continue
-                    kb = kind[jj]
+                    kb = kind[jj] if has_bc else DROP
                     if kb == DIRICHLET:
                         di, db = wall_distances(x, i, jj, normal, offset, floor)
                         beta = 1.0 + db / di
@@ -214,6 +224,12 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
                             continue
                         d = -(di + db) * (gx * normal[jj, 0] + gy * normal[jj, 1])
                     else:
+                        # zero flux: the pair drops out; with the linear part removed, the
+                        # pair's first moment still counts, so that a full support (walls
+                        # included: zero on a lattice) leaves the zero-flux sum alone
+                        if has_grad:
+                            cw = row_coef[i] if has_row else ck
+                            s -= vol[jj] * cw * f[k] * (gx * rx[k] + gy * ry[k])
                         continue
                 s += vol[jj] * ck * f[k] * d
             out[i, c] = g * s

@@ -184,3 +184,47 @@ def test_heat_plugin_uses_only_the_public_api():
         for mod in _imports(path):
             if mod.split(".")[0] == "sphframe":
                 assert mod in PUBLIC, f"{path.name} imports {mod}"
+
+
+class Needs(Plugin):
+    name = "needs"
+    requires = ("correction_fluid", "moment_trace")
+
+
+def test_consistent_laplacian(no_gravity_scene):
+    """``op.laplacian(consistent=True)`` is exact for linear fields on a disordered cloud
+    (away from walls), where the pair sum is not; on a lattice with insulated walls it is
+    the pair sum itself, conservative, for any field and a coefficient that jumps (the
+    first moment of a full support, walls included, is zero)."""
+    from sphframe import Box, Circle, Fluid
+    from sphframe import operators as op
+
+    sim = Simulation(no_gravity_scene(
+        domain=Box(1.0, 1.0), dx=1.0 / 24, physics=[Needs()],
+        fluids=[Fluid("a", rho=1.0), Fluid("b", rho=1.0, region=Circle((0.5, 0.5), 0.25))]))
+    st = sim.state
+    nf = st.n_fluid
+    rng = np.random.default_rng(5)
+    c = np.where(st.phase == 1, 4.0, 1.0)
+    c[nf:] = 1.0
+    nb = sim.model.current_geometry()
+    cij = op.pair_mean(st, nb, c)
+    field = rng.standard_normal(st.n)
+    plain = op.laplacian(st, nb, field, coef=cij)
+    cons = op.laplacian(st, nb, field, coef=cij, consistent=True, row_coef=c)
+    scale = np.abs(plain).max()
+    np.testing.assert_allclose(cons, plain, atol=1e-10 * scale)
+    assert abs(float((st.vol[:nf] * cons).sum())) < 1e-10 * scale
+    # weighted by c_ij instead, the linear part of the jump is removed too: not the pair
+    # sum, and heat is not conserved
+    by_pair = op.laplacian(st, nb, field, coef=cij, consistent=True)
+    assert abs(float((st.vol[:nf] * by_pair).sum())) > 1e-6 * scale
+    # a disordered cloud, one coefficient: exact for a linear field away from the walls
+    st.x[:nf] += 0.15 * st.dx * rng.uniform(-1.0, 1.0, (nf, 2))
+    nb = sim.model.geometry()
+    lin = st.x @ np.array([0.7, -1.3])
+    inner = (np.abs(st.x[:nf] - 0.5) < 0.5 - 2.2 * st.h).all(axis=1)
+    plain = op.laplacian(st, nb, lin)[inner]
+    cons = op.laplacian(st, nb, lin, consistent=True)[inner]
+    assert np.abs(cons).max() < 1e-9 * np.abs(plain).max()
+    assert np.abs(plain).max() > 1e-2

@@ -18,12 +18,13 @@ Physics, per unit depth (2D):
   The pair-form Laplacian conserves heat exactly (round-off) but errs, on particles the
   flow has disordered, by the first moment of the distribution times ``grad T``: a
   spurious source in a field with a mean gradient (between plates at Ra = 1500 it turns
-  a decaying perturbation into a growing one). ``consistent=True`` removes that part of
-  each pair's difference (exact for linear fields on any distribution), which is right
-  for one conductivity but not across a conductivity jump, where ``grad T`` is one-sided
-  and the removed part is a heat sink (a hot drop with ``k`` 4 times the bulk's loses
-  more heat than it had). ``consistent="auto"`` (default): on with one conductivity,
-  off with several;
+  a decaying perturbation into a growing one, 20 particles across). ``consistent=True``
+  (default) removes that part of each pair's difference (exact for linear fields on any
+  distribution), weighted by the particle's own ``k_i`` (``row_coef``): weighted by
+  ``k_ij`` it would also remove the jump of ``k_ij`` across an interface, where
+  ``grad T`` is one-sided, a heat sink (measured: a hot drop with ``k`` 4 times the
+  bulk's, in an insulated box, then lost 1.5 times the heat it had to give; now the
+  heat content holds to round-off);
 * Boussinesq buoyancy, the acceleration ``-beta (T - T0) g``: with it the mean gravity
   (``rho g``) is only a hydrostatic pressure and needs no gravity plugin. With
   ``balanced=True`` (default, when the scheme applies balanced forces and ``g`` lies along
@@ -97,8 +98,9 @@ class Heat(Plugin):
     :mod:`sphframe.boundary`; ``expansion`` ``beta`` (K-1, >= 0, per fluid or one number),
     ``reference`` ``T0`` (K) and ``gravity`` ``g`` (m s-2) of the buoyancy ``-beta (T - T0)
     g``; ``balanced``: the buoyancy as a potential the pressure balances (see the module
-    docstring); ``mean``: ``"harmonic"`` or ``"path"``; ``consistent``: True, False or
-    ``"auto"`` (see the module docstring); ``diffusion_number`` in (0, 0.5];
+    docstring); ``mean``: ``"harmonic"`` or ``"path"``; ``consistent``: remove the
+    distribution's first-moment error (see the module docstring); ``diffusion_number`` in
+    (0, 0.5];
     ``correct_shifting``: carry ``T`` along the shifting displacement.
     """
 
@@ -108,7 +110,7 @@ class Heat(Plugin):
 
     def __init__(self, conductivity, heat_capacity=1.0, initial=0.0, walls=None,
                  expansion=0.0, reference=0.0, gravity=(0.0, -9.81), balanced=True,
-                 mean="harmonic", consistent="auto", diffusion_number=0.125,
+                 mean="harmonic", consistent=True, diffusion_number=0.125,
                  correct_shifting=True):
         self.conductivity = _per_fluid("heat", "conductivity", conductivity, 0.0, True)
         self.heat_capacity = _per_fluid("heat", "heat_capacity", heat_capacity, 0.0, True)
@@ -141,8 +143,7 @@ class Heat(Plugin):
                                              lo=0.0, hi=0.5, lo_open=True)
         self.correct_shifting = check_flag("heat", "correct_shifting", correct_shifting)
         self.balanced = check_flag("heat", "balanced", balanced)
-        self.consistent = (consistent if consistent == "auto"
-                           else check_flag("heat", "consistent", consistent))
+        self.consistent = check_flag("heat", "consistent", consistent)
 
     def params(self):
         def show(v):
@@ -238,7 +239,6 @@ class Heat(Plugin):
         self._kij = np.empty(0)
         self._dist = np.full(nf, np.inf)
         self._multi = len(set(k.tolist())) > 1
-        self._consistent = (not self._multi) if self.consistent == "auto" else self.consistent
         self._inside = scene.dispersed[state.phase]
         self._k_ref = float(k[bulk])
         self._plates = self._find_plates(scene)
@@ -273,9 +273,9 @@ class Heat(Plugin):
         t = state["T"]
         kij = self._pairs(state, nbrs)
         op.laplacian(state, nbrs, t, self._rate, coef=kij, bc=self._bc,
-                     divide=state["heat_capacity"], consistent=self._consistent,
-                     work=self._grad)
-        if self.correct_shifting and not self._consistent:
+                     divide=state["heat_capacity"], consistent=self.consistent,
+                     work=self._grad, row_coef=state["conductivity"])
+        if self.correct_shifting and not self.consistent:
             op.gradient(state, nbrs, t, self._grad)
         if not self._balanced:
             buoyancy(t, self._beta, self.reference, self.gravity, nf, acc)
