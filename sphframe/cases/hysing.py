@@ -7,7 +7,9 @@ Meth. Fluids 60 (2009) 1259-1288, doi:10.1002/fld.1934 (FeatFlow benchmark pages
 Box 1 x 2 m, bubble r = 0.25 m at (0.5, 0.5); bulk rho 1000, mu 10; bubble rho 100, mu 1;
 g = 0.98 m s-2, sigma = 24.5 N/m (Re = 35, Eo = 10, the fluids of the paper's
 ``bubble-rise``); no-slip top and bottom, free-slip sides; t from 0 to 3 s. ``nx`` counts
-particles across the width (default 40, dx = 1/40 m: 10 particles per radius).
+particles across the width (default 60, dx = 1/60 m: 15 particles per radius, the
+cheapest of 40 / 60 / 80 that meets every tolerance of the validation table: at 40 the
+time of c_min and y(3) miss narrowly, measured in the README).
 
 The benchmark's quantities, each against the converged reference (TP2D) from the
 validation table (``sphframe/cases/validation.csv``): the maximum rise velocity ``V_max``
@@ -18,8 +20,9 @@ the phase indicator) and its time, and the centroid height at t = 3 s. Records e
 0.02 s; each extremum is the vertex of the parabola through the extreme record and its
 two neighbours.
 
-Volume relaxation (``Scene.volume_relaxation``) is a case parameter, default 0.05 as in
-``bubble-rise``.
+Volume relaxation (``Scene.volume_relaxation``) is a case parameter, default 0.05 per step
+as in ``bubble-rise``: without it the bubble loses 0.4 % of its area by t = 3 at nx = 80
+(with it +5e-4), and a smaller bubble rises less (y(3) 1.0745 against 1.0814).
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ class Hysing(Case):
     description = ("rising bubble, Hysing et al. (2009) test case 1: V_max, c_min, their "
                    "times and y(3) against the benchmark")
     metric = "maximum rise velocity V_max (m/s)"
-    default_nx = 40
+    default_nx = 60
     min_nx = 16
     resolutions = (40, 80, 160)
     r, rho_bulk, mu_bulk, rho_bubble, mu_bubble, gamma, g = 0.25, 1000.0, 10.0, 100.0, 1.0, \
