@@ -272,11 +272,18 @@ def _residual(ptr, idx, val, b, x, r):
 
 
 @nb.njit(cache=True)
+def _precondition(r, z, h):
+    """``z = M^-1 r``: one V-cycle of the flattened hierarchy ``h`` (:func:`_flatten`)."""
+    nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
+        ws = h
+    _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
+            cinv, xs, bs, ws)
+
+
+@nb.njit(cache=True)
 def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
     """Preconditioned CG on ``A x = b`` (``A`` CSR) from the guess in ``x`` (updated in
     place); stops at ``|r| <= rtol |b|``. Returns (iterations, true relative residual)."""
-    nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
-        ws = h
     n = b.shape[0]
     r = np.empty(n)
     z = np.empty(n)
@@ -286,8 +293,7 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
     rn = np.sqrt(_dot(r, r))
     it = 0
     if rn > tol:
-        _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo,
-                rio, cinv, xs, bs, ws)
+        _precondition(r, z, h)
         p = z.copy()
         rz = _dot(r, z)
         while it < maxiter:
@@ -303,8 +309,7 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
             rn = np.sqrt(_dot(r, r))
             if rn <= tol or not np.isfinite(rn):
                 break
-            _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo,
-                    rio, cinv, xs, bs, ws)
+            _precondition(r, z, h)
             rz_new = _dot(r, z)
             if not (rz > 0.0 and np.isfinite(rz_new)):
                 break                       # the preconditioner broke down
@@ -322,8 +327,6 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h):
     preconditioner, for non-symmetric matrices; from the guess in ``x`` (updated in
     place), stops at ``|r| <= rtol |b|``. An iteration costs two V-cycles and two
     products. Returns (iterations, true relative residual)."""
-    nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
-        ws = h
     n = b.shape[0]
     r = np.empty(n)
     bn = _residual(ptr, idx, val, b, x, r)
@@ -348,8 +351,7 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h):
             beta = (rho / rho_old) * (alpha / omega)
             for i in range(n):
                 p[i] = r[i] + beta * (p[i] - omega * v[i])
-            _vcycle(p, ph, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv,
-                    rpo, rio, cinv, xs, bs, ws)
+            _precondition(p, ph, h)
             _spmv(ptr, idx, val, ph, v)
             rv0 = _dot(r0, v)
             if rv0 == 0.0:
@@ -363,8 +365,7 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h):
                 for i in range(n):
                     x[i] += alpha * ph[i]
                 break
-            _vcycle(s, sh, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv,
-                    rpo, rio, cinv, xs, bs, ws)
+            _precondition(s, sh, h)
             _spmv(ptr, idx, val, sh, t)
             tt = _dot(t, t)
             omega = _dot(t, s) / tt if tt > 0.0 else 0.0
