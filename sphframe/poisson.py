@@ -486,17 +486,26 @@ class AMGSolver:
     particle order is unchanged. As the matrix drifts from the one the operators were
     built from, the iteration count creeps up; the operators are then refreshed on the
     kept coarsening (:meth:`_refresh`, a third of a setup's cost) at the next solve, once
-    the time spent on iterations beyond the count of the first solve after the last
-    setup or refresh exceeds the time a refresh takes, or when a count exceeds
-    ``rebuild_factor`` times that count plus 6. The coarsening itself is redone (a full
-    setup) once the iterations beyond the count after the last full setup have cost as
-    much as that setup, when a solve does not converge within ``maxiter``, and after
-    ``invalidate()``; when particles are re-sorted,
-    :meth:`permute` carries the coarsening over to the new numbering.
+    the iterations beyond the count of the first solve after the last setup or refresh
+    add up to more than a refresh costs, or when a count exceeds ``rebuild_factor``
+    times that count plus 6. The coarsening itself is redone (a full setup) once the
+    iterations beyond the count after the last full setup add up to the cost of a setup,
+    when a solve does not converge within ``maxiter``, and after ``invalidate()``; when
+    particles are re-sorted, :meth:`permute` carries the coarsening over to the new
+    numbering. The costs are counted in iterations (:attr:`setup_iterations`,
+    :attr:`refresh_iterations`), not in measured seconds: the decisions, and so the
+    run's figures, do not depend on the machine's load (a time-based rule made two runs
+    of one scene differ in the fourth digit).
     For a pure-Neumann problem pass ``pin`` (the row pinned by :func:`assemble`): the
     right-hand side is projected onto the range of the singular operator (zero sum) and
     its pinned entry zeroed; the constant is left to the caller's gauge.
     """
+
+    #: cost of a full setup, and of a refresh of the operators, in iterations of the
+    #: solve (measured 26-114 and 13-49 for 1.6k-26k unknowns on a loaded 2-core machine:
+    #: a setup costs about three refreshes)
+    setup_iterations = 40.0
+    refresh_iterations = 13.0
 
     def __init__(self, name="pressure", rtol=1e-8, maxiter=1000, rebuild_factor=1.5,
                  drop=0.02, method="cg", hint=""):
@@ -511,9 +520,10 @@ class AMGSolver:
         self.drop = float(drop)
         self.ml = None
         self.m = None
-        self._setup_cost = self._refresh_cost = 0.0
+        self._setup_cost = self.setup_iterations
+        self._refresh_cost = self.refresh_iterations
         self._setup_iters = None
-        self._excess_setup_s = 0.0
+        self._excess_setup_it = 0.0
         self._new_base()
         self.stats = {"setup_s": 0.0, "solve_s": 0.0, "iterations": 0, "solves": 0,
                       "rebuilds": 0, "refreshes": 0, "last_iterations": 0,
@@ -531,7 +541,7 @@ class AMGSolver:
         self.ml, self.m = other.ml, other.m
         self._new_base()
         self._setup_iters = None
-        self._excess_setup_s = 0.0
+        self._excess_setup_it = 0.0
         self._setup_cost = self._refresh_cost = float("inf")
 
     def permute(self, perm) -> None:
@@ -559,18 +569,14 @@ class AMGSolver:
                                             a.shape[0])
         t0 = time.perf_counter()
         s = sparsified(a, self.drop) if self.drop > 0.0 else a.sorted_indices()
-        t1 = time.perf_counter()
         self.ml = pyamg.ruge_stuben_solver(s, max_coarse=50)
         self.m = _flatten(self.ml)
-        t2 = time.perf_counter()
-        self.stats["setup_s"] += t2 - t0
-        # the first sparsification includes loading its compiled kernel: not a setup cost
-        self._setup_cost = (t2 - t1) * (1.0 if self.stats["rebuilds"] else 1.15) + (
-            t1 - t0 if self.stats["rebuilds"] else 0.0)
+        self.stats["setup_s"] += time.perf_counter() - t0
         self.stats["rebuilds"] += 1
-        self._refresh_cost = 0.25 * self._setup_cost      # until measured
+        self._setup_cost = self.setup_iterations
+        self._refresh_cost = self.refresh_iterations
         self._setup_iters = None
-        self._excess_setup_s = 0.0
+        self._excess_setup_it = 0.0
         self._new_base()
 
     def _refresh(self, a):
@@ -582,14 +588,13 @@ class AMGSolver:
         for lo, hi in zip(levels[:-1], levels[1:], strict=False):
             hi.A = (lo.R @ lo.A @ lo.P).tocsr()
         self.m = _flatten(self.ml)
-        self._refresh_cost = time.perf_counter() - t0
-        self.stats["setup_s"] += self._refresh_cost
+        self.stats["setup_s"] += time.perf_counter() - t0
         self.stats["refreshes"] += 1
         self._new_base()
 
     def _new_base(self):
         self.base_iters = None
-        self._excess_s = 0.0
+        self._excess_it = 0.0
         self._refresh_due = False
 
     def solve(self, a, b, x0=None, pin=-1, null=None):
@@ -610,22 +615,19 @@ class AMGSolver:
             self._setup(a)
         elif self._refresh_due:
             self._refresh(a)
-        t0 = time.perf_counter()
         x, it, res = self._cg(a, b, x0)
-        t_solve = time.perf_counter() - t0
         if res > self.rtol:
             # not converged within maxiter with the old hierarchy: rebuild and go on
             self._setup(a)
             x, it2, res = self._cg(a, b, x)
             it += it2
         else:
-            t_it = t_solve / max(it, 1)
             if self._setup_iters is None:
                 self._setup_iters = max(it, 1)
             # the coarsening ages too: a full setup once the iterations spent above the
             # count right after the last setup have cost as much as that setup
-            self._excess_setup_s += max(it - self._setup_iters, 0) * t_it
-            if self._excess_setup_s > self._setup_cost:
+            self._excess_setup_it += max(it - self._setup_iters, 0)
+            if self._excess_setup_it > self._setup_cost:
                 self.ml = None
             elif self.base_iters is None:
                 self.base_iters = max(it, 1)
@@ -634,8 +636,8 @@ class AMGSolver:
                 # the count creeps up: refresh them once the iterations spent above the
                 # count right after the last setup or refresh have cost as much as a
                 # refresh
-                self._excess_s += max(it - self.base_iters, 0) * t_it
-                if self._excess_s > self._refresh_cost or it > self.rebuild_factor * max(
+                self._excess_it += max(it - self.base_iters, 0)
+                if self._excess_it > self._refresh_cost or it > self.rebuild_factor * max(
                         self.base_iters, 4) + 6:
                     self._refresh_due = True
         self.stats["iterations"] += it

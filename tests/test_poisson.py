@@ -259,3 +259,39 @@ def test_refresh_and_permute_keep_the_solution(make_cloud):
     assert s.stats["rebuilds"] == 1 and s.stats["refreshes"] == 1
     assert s.stats["last_residual"] <= 1e-10
     np.testing.assert_allclose(p2, p[perm], atol=1e-8 * np.abs(p).max())
+
+
+def test_hierarchy_decisions_do_not_depend_on_the_clock(make_cloud, monkeypatch):
+    # the refresh and re-setup decisions count iterations, so a solver on a slow or loaded
+    # machine takes the same decisions and returns the same bits (with decisions timed
+    # in seconds, two runs of one scene differed in the fourth digit)
+    import sphframe.poisson as poisson
+
+    def drifting_solves():
+        base = make_cloud(20, jitter=0.1, seed=8, periodic=True)
+        rng = np.random.default_rng(4)
+        s = AMGSolver(rtol=1e-8)
+        out = []
+        x = None
+        for k in range(40):
+            beta = 1.0 + 0.4 * k / 40.0 * (base.x[:, 0] > 0.5)      # a drifting contrast
+            a, _ = assemble(base.nbrs, base.vol, beta, base.n, pin=0)
+            rhs = rng.standard_normal(base.n)
+            x = s.solve(a, rhs, x0=x, pin=0)
+            out.append(x.copy())
+        return np.array(out), dict(s.stats)
+
+    x_fast, st_fast = drifting_solves()
+    clock = [0.0]
+
+    def slow_clock():                      # every reading 0.3 s after the last one
+        clock[0] += 0.3
+        return clock[0]
+
+    monkeypatch.setattr(poisson.time, "perf_counter", slow_clock)
+    x_slow, st_slow = drifting_solves()
+    assert st_fast["refreshes"] + st_fast["rebuilds"] > 1        # decisions were taken
+    assert (st_slow["refreshes"], st_slow["rebuilds"]) == (st_fast["refreshes"],
+                                                           st_fast["rebuilds"])
+    assert st_slow["iterations"] == st_fast["iterations"]
+    assert np.array_equal(x_slow, x_fast)
