@@ -83,7 +83,7 @@ def _load():
 def _row(code, version, scheme, nx, n, n_steps, t, wall, cpu, x, y, u, v):
     return {"code": code, "version": version, "scheme": scheme, "nx": nx, "n_particles": n,
             "n_steps": n_steps, "t": round(float(t), 9), "threads": 1,
-            "wall_s": round(wall, 4), "cpu_s": round(cpu, 4),
+            "wall_s": round(wall, 6), "cpu_s": round(cpu, 6),
             "particle_steps_per_s": round(n * n_steps / wall, 1),
             "particle_steps_per_cpu_s": round(n * n_steps / cpu, 1),
             "l1_error": l1_error(x, y, u, v, t)}
