@@ -39,7 +39,9 @@ from sphframe.poisson import AMGSolver, assemble
 FAST = settings(max_examples=30, deadline=None, database=None)
 
 spacing = st.floats(1e-3, 1e2)                   # dx (m): the properties are scale-free
-coef = st.floats(-10.0, 10.0, allow_nan=False)
+# zero or at least 1e-6 in magnitude: a coefficient near 1e-308 makes the field's values
+# subnormal, where no relative round-off bound holds (Hypothesis found by = 1.1e-308)
+coef = st.one_of(st.just(0.0), st.floats(1e-6, 10.0), st.floats(-10.0, -1e-6))
 
 
 # ---- helpers ---------------------------------------------------------------------------
