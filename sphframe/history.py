@@ -663,7 +663,13 @@ def _join(path):
             continue
         rdir = records_dir(path)
         if not os.path.isdir(rdir):
-            return ds
+            if os.stat(path).st_ino == ino:
+                return ds
+            # the run ended between the two looks: the base opened above is the one the
+            # consolidation replaced (it holds none of the records), and its records
+            # folder is gone with it
+            ds.close()
+            continue
         n_base = ds.sizes["time"]
         try:
             files = _following(_record_files(rdir), n_base, path)

@@ -230,3 +230,36 @@ def test_exported_view_follows_the_run_and_ends_in_the_single_file(tmp_path):
     with open_history(path) as ds:
         np.testing.assert_allclose([float(g.find("Time").get("Value")) for g in grids],
                                    ds.time.values)
+
+
+def test_open_history_while_the_run_ends_between_opening_and_looking(tmp_path, monkeypatch):
+    # the writer's end (consolidation: a new file renamed over the base, then the records
+    # folder removed) can fall between opening the base and looking for the folder; the
+    # base then opened is the replaced one, which holds no record (sphframe watch read an
+    # empty dataset and failed with an IndexError in CI)
+    from test_history import tiny_scene
+
+    import sphframe.history as history
+
+    path = tmp_path / "h.nc"
+    sim = Simulation(tiny_scene(), threads=1)
+    w = HistoryWriter(path, sim)
+    for _ in range(3):
+        w.write(sim.diagnostics())
+        sim.step()
+    assert os.path.isdir(records_dir(path))
+    real_open = history._open_base
+    calls = []
+
+    def open_then_end_the_run(p):
+        ds = real_open(p)
+        if not calls:
+            w.close()                      # the run ends right after the base was opened
+        calls.append(p)
+        return ds
+
+    monkeypatch.setattr(history, "_open_base", open_then_end_the_run)
+    with open_history(path) as ds:
+        assert ds.sizes["time"] == 3
+        assert ds.attrs["run_status"] == "finished"
+    assert len(calls) == 2                 # the first look was retried
