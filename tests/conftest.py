@@ -27,6 +27,14 @@ try:
     from hypothesis.configuration import set_hypothesis_home_dir
 
     set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), "sphframe-test-hypothesis"))
+
+    # CI (.ci/run) draws the same examples every run, so that a submission's verdict does
+    # not depend on the draw; a developer's run keeps exploring new ones
+    from hypothesis import settings as _hypothesis_settings
+
+    _hypothesis_settings.register_profile("derandomized", derandomize=True)
+    if os.environ.get("SPHFRAME_TEST_DERANDOMIZE"):
+        _hypothesis_settings.load_profile("derandomized")
 except ImportError:  # pragma: no cover
     pass
 
