@@ -193,8 +193,7 @@ class EHD(Plugin):
 
     # ---- every step ------------------------------------------------------------------
     def _coefficients(self, state, nbrs, prop, out):
-        if out.shape[0] < nbrs.n_pairs:
-            out = np.empty(int(nbrs.n_pairs * 1.2) + 16)
+        out = op.pair_buffer(out, nbrs)
         op.pair_mean(state, nbrs, prop, out, mean=self.mean,
                      distance=self._dist if self.mean == "path" else None)
         return out

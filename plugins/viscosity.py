@@ -87,8 +87,7 @@ class Viscosity(Plugin):
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
         nf = state.n_fluid
-        if self._mu_ij.shape[0] < nbrs.n_pairs:
-            self._mu_ij = np.empty(int(nbrs.n_pairs * 1.2) + 16)
+        self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
         mu = state["mu"]
         mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,

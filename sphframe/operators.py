@@ -101,6 +101,19 @@ def _pair_array(a, nbrs, who):
     return a[: nbrs.n_pairs]
 
 
+def pair_buffer(buf, nbrs, rows=None):
+    """A per-pair work array with room for ``nbrs.n_pairs`` entries along its last axis:
+    ``buf`` itself while it is large enough (``None`` counts as too small), else a new
+    one with 20 % to spare, so that lists that grow and shrink as the particles move do
+    not allocate every step. Shape ``(capacity,)``, or ``(rows, capacity)``; slice it to
+    ``[..., :nbrs.n_pairs]`` where the length matters (the operators accept it whole)."""
+    need = nbrs.n_pairs
+    if buf is not None and buf.shape[-1] >= need:
+        return buf
+    size = int(need * 1.2) + 16
+    return np.empty(size if rows is None else (rows, size))
+
+
 def gradient(state, nbrs, phi, out=None, *, over="fluid", weights=None, sign=1.0):
     """Corrected gradient (eq. 7) of ``phi`` at the fluid particles.
 

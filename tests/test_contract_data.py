@@ -228,3 +228,19 @@ def test_consistent_laplacian(no_gravity_scene):
     cons = op.laplacian(st, nb, lin, consistent=True)[inner]
     assert np.abs(cons).max() < 1e-9 * np.abs(plain).max()
     assert np.abs(plain).max() > 1e-2
+
+
+def test_pair_buffer_is_reused_while_the_lists_fit_and_grows_with_room_to_spare():
+    from types import SimpleNamespace
+
+    from sphframe import operators as op
+
+    small, large = SimpleNamespace(n_pairs=100), SimpleNamespace(n_pairs=1000)
+    buf = op.pair_buffer(None, small)
+    assert buf.shape == (136,)                       # 20 % to spare, plus 16
+    assert op.pair_buffer(buf, small) is buf
+    assert op.pair_buffer(buf, SimpleNamespace(n_pairs=136)) is buf
+    grown = op.pair_buffer(buf, large)
+    assert grown is not buf and grown.shape == (1216,)
+    rows = op.pair_buffer(None, small, rows=3)
+    assert rows.shape == (3, 136) and op.pair_buffer(rows, small, rows=3) is rows

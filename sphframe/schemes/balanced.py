@@ -176,9 +176,7 @@ class BalancedScheme(Scheme):
     def inverse_density_pairs(self, nb):
         """Per-pair ``1/rho_ij`` for the projection (path average across interfaces)."""
         st = self.state
-        if self._pair_buf is None or self._pair_buf.shape[0] < nb.n_pairs:
-            self._pair_buf = np.empty(int(nb.n_pairs * 1.2) + 16)
-        out = self._pair_buf
+        out = self._pair_buf = op.pair_buffer(self._pair_buf, nb)
         if self.model.multi_density:
             op.shepard(st, nb, st.rho, self._rho_s)
             op.interface_distance(st, nb, st.rho, self._dist)
@@ -209,8 +207,7 @@ class BalancedScheme(Scheme):
         """
         if not self.model.multi_density:
             return inv_rho
-        if self._acc_buf is None or self._acc_buf.shape[0] < nb.n_pairs:
-            self._acc_buf = np.empty(int(nb.n_pairs * 1.2) + 16)
+        self._acc_buf = op.pair_buffer(self._acc_buf, nb)
         out = self._acc_buf[: nb.n_pairs]
         cap_heavy_pairs(nb.offsets, nb.j, self.state.rho, inv_rho,
                         self.acceleration_cap_ratio, out)

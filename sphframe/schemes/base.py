@@ -173,8 +173,7 @@ class Scheme:
         if not found:
             return
         npair = nb.n_pairs
-        if self._pot_buf is None or self._pot_buf.shape[1] < npair:
-            self._pot_buf = np.empty((3, int(npair * 1.2) + 16))
+        self._pot_buf = op.pair_buffer(self._pot_buf, nb, rows=3)
         phi_ij, w_src, w_acc = self._pot_buf[:, :npair]
         nf = st.n_fluid
         for items in found:

@@ -78,9 +78,9 @@ class PaperScheme(Scheme):
 
     def _pairs(self, nb):
         if self._ones.shape[0] < nb.n_pairs:
-            size = int(nb.n_pairs * 1.2) + 16
-            self._ones = np.ones(size)
-            self._pair = np.empty(size)
+            self._ones = op.pair_buffer(None, nb)
+            self._ones.fill(1.0)
+            self._pair = op.pair_buffer(None, nb)
         return self._ones[: nb.n_pairs], self._pair[: nb.n_pairs]
 
     def step(self, t_stop=None) -> None:

@@ -260,8 +260,7 @@ class Heat(Plugin):
     # ---- every step ------------------------------------------------------------------
     def _pairs(self, state, nbrs):
         """Per-pair conductivities at the positions of ``nbrs``."""
-        if self._kij.shape[0] < nbrs.n_pairs:
-            self._kij = np.empty(int(nbrs.n_pairs * 1.2) + 16)
+        self._kij = op.pair_buffer(self._kij, nbrs)
         if self.mean == "path" and self._multi:
             op.interface_distance(state, nbrs, state.phase, self._dist)
         return op.pair_mean(state, nbrs, state["conductivity"], self._kij, mean=self.mean,
