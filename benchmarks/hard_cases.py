@@ -26,15 +26,18 @@ def laplace_1000_100():
     sc = laplace_scene(20, rho_ratio=1000, mu_ratio=100)
     m = sc.meta
     es = 2 * math.pi * m["r"] * m["gamma"]
-    dt = 0.125 * sc.h**2 * (m["rho"] / m["rho_ratio"]) / m["mu"]
-    sim, ds, wall = run_hard(sc, 1500, 1500 * dt / 10, ke_bound=1e-3 * es)
+    # the span the former viscous limit (min rho / max mu) reached in 1500 steps
+    early = 1500 * 0.125 * sc.h**2 * (m["rho"] / m["rho_ratio"]) / m["mu"]
+    sim, ds, wall = run_hard(sc, 1500, early / 4, ke_bound=1e-3 * es)
     ke = ds.kinetic_energy.values
     cx, cy = ds.drop_centroid_x.values, ds.drop_centroid_y.values
+    first = ds.drop_area.sel(time=slice(0.0, early * (1 + 1e-9))).values
     print(f"laplace rho_ratio 1000 mu_ratio 100, nx 20, {sim.state.step} steps to "
           f"t = {sim.state.t:.4g} s: wall {wall:.1f} s; drop area drift "
-          f"{relative_drift(ds.drop_area.values):.2e}; kinetic energy max {ke.max():.3e} J/m "
-          f"({ke.max() / es:.2e} of the surface energy); capillary number max "
-          f"{np.nanmax(ds.capillary_number.values):.4f}; centroid shift "
+          f"{relative_drift(first):.2e} by t = {early:.4g} s, "
+          f"{relative_drift(ds.drop_area.values):.2e} by the end; kinetic energy max "
+          f"{ke.max():.3e} J/m ({ke.max() / es:.2e} of the surface energy); capillary number "
+          f"max {np.nanmax(ds.capillary_number.values):.4f}; centroid shift "
           f"{np.hypot(cx - cx[0], cy - cy[0]).max() / sc.dx:.2e} dx")
 
 

@@ -28,3 +28,20 @@ def transpose_stress(grad_v, grad_mu, rho, acc):
             for k in range(dim):
                 t += grad_v[i, k, m] * grad_mu[i, k]
             acc[i, m] = s * t
+
+
+@nb.njit(parallel=True, cache=True)
+def series_weights(offsets, j, mu, n_fluid, out):
+    """``out[k] = 2 mu_i / (mu_i + mu_j)`` (1 where both are 0, and for boundary pairs):
+    with these pair weights the corrected gradient of ``mu`` is ``2 B_i sum_j V_j
+    (mu_ij - mu_i) F_ij r_ij`` for the harmonic ``mu_ij`` of the Laplacian, the gradient
+    of the viscosity the Laplacian itself sees between the particles (``mu_ij`` is the
+    value midway); equal to the plain corrected gradient to ``O(h |grad mu|^2 / mu)``
+    where ``mu`` is smooth."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        mi = mu[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            s = mi + mu[jj] if jj < n_fluid else 0.0
+            out[k] = 2.0 * mi / s if s > 0.0 else 1.0

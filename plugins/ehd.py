@@ -62,9 +62,11 @@ of the charge operator as they do from the potential's, which is exact for the p
 layers between insulating side walls, nx = 40: the particles next to the walls carry 30 %
 less charge, the total is 2 % low; with periodic sides it is 0.3 % low).
 
-Time-step limit: ``0.25 sqrt(rho_min h^2 / (2 pi eps_max |E|max^2))``, the capillary limit
-with the electric stress ``eps E^2`` over a smoothing length in place of ``gamma / h``;
-the core's force limit also sees the electric acceleration.
+Time-step limit: ``0.25 sqrt(rho_mean h^2 / (2 pi eps_max |E|max^2))``, the capillary limit
+with the electric stress ``eps E^2`` over a smoothing length in place of ``gamma / h`` and,
+as there, the mean density of the two fluids at the interface
+(:func:`sphframe.timestep.interface_density`); the core's force limit also sees the
+electric acceleration, which is applied per particle.
 """
 
 from __future__ import annotations
@@ -80,6 +82,7 @@ from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number
 from sphframe.state import FieldSpec
+from sphframe.timestep import interface_density
 
 from ._ehd_kernels import add_force_density, electric_acceleration, maxwell_stress, stress_force
 
@@ -189,7 +192,7 @@ class EHD(Plugin):
         self._grad_v = np.zeros((nf, 2, 2))
         self._dispersed = scene.dispersed
         self._eps_max = float(eps.max())
-        self._rho_min = float(min(f.rho for f in scene.fluids))
+        self._rho_mean = interface_density(scene)
 
     # ---- every step ------------------------------------------------------------------
     def _coefficients(self, state, nbrs, prop, out):
@@ -240,8 +243,9 @@ class EHD(Plugin):
         e2 = float((e * e).sum(axis=1).max()) if state.n_fluid else 0.0
         if not e2 > 0.0:
             return None
-        dt = 0.25 * math.sqrt(self._rho_min * self._h ** 2 / (2 * math.pi * self._eps_max * e2))
-        return (dt, "electric stress (0.25 sqrt(rho h^2 / (2 pi eps |E|^2)))",
+        dt = 0.25 * math.sqrt(self._rho_mean * self._h ** 2
+                              / (2 * math.pi * self._eps_max * e2))
+        return (dt, "electric stress (0.25 sqrt(rho_mean h^2 / (2 pi eps |E|^2)))",
                 "the electric-stress limit dominates; a weaker field or finer dx relaxes it")
 
     # ---- output ----------------------------------------------------------------------

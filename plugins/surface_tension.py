@@ -33,7 +33,11 @@ scaling): at density ratio 1000 the light phase is not flung by the full capilla
 A scheme that asks for the particle's own density (``paper``, eq. 19) gets that. For equal
 densities the two are identical.
 
-Time-step limit: ``0.25 sqrt(rho_min h^3 / (2 pi gamma))``.
+Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
+density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves
+the mass of both sides; :func:`sphframe.timestep.interface_density`). It had ``rho_min``,
+1/500 of that at density ratio 1000; the core's force limit ``0.25 sqrt(h / |a|)`` still
+bounds a particle's own capillary kick where the force is applied per particle.
 
 Energy budget: the diagnostic ``surface_energy`` is ``gamma sum_i V_i |grad C_i|`` (J m-1)
 with the colour and its gradient at the positions of the record: ``gamma`` times the
@@ -54,6 +58,7 @@ from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_flag, check_number
 from sphframe.state import FieldSpec
+from sphframe.timestep import interface_density
 
 from ._surface_tension_kernels import csf_acceleration, curvature, normal_weights, unit_normals
 
@@ -112,7 +117,7 @@ class SurfaceTension(Plugin):
         self._valid = np.zeros(nf, dtype=np.int64)
         self._kraw = np.zeros(nf)
         rho = np.array([f.rho for f in scene.fluids])
-        self._rho_min = rho.min()
+        self._rho_mean = interface_density(scene)
         # the force's density: the two phases' mean (Brackbill) or the particle's own
         self._rho_ref = (np.full(nf, 0.5 * (rho[dispersed].mean() + rho[~dispersed].mean()))
                          if self.density_weighted and not own else state.rho)
@@ -174,7 +179,7 @@ class SurfaceTension(Plugin):
     def sph_dt_limit(self):
         if self.gamma == 0.0:
             return None
-        return (0.25 * math.sqrt(self._rho_min * self._h**3 / (2 * math.pi * self.gamma)),
-                "surface tension (0.25 sqrt(rho h^3 / (2 pi gamma)))",
+        return (0.25 * math.sqrt(self._rho_mean * self._h**3 / (2 * math.pi * self.gamma)),
+                "surface tension (0.25 sqrt(rho_mean h^3 / (2 pi gamma)))",
                 "the capillary time-step limit dominates; reduce dx or gamma, or check the "
                 "density ratio of the phases")

@@ -9,7 +9,24 @@ which set a floor under the Poiseuille and Couette errors). At a wall the veloci
 condition (stated by the wall plugin: no-slip or free-slip, the wall's velocity) enters
 by the mirror through the wall plane, exact for a linear profile.
 
-Time-step limit ``0.125 h^2 rho_min / mu_max`` (paper section 4 and Morris et al. 1997).
+Where the viscosity varies, the rest of the stress, ``(grad v)^T . grad mu``, takes
+``grad mu`` from the pair viscosities of the Laplacian, ``2 B_i sum_j V_j (mu_ij - mu_i)
+F_ij r_ij`` (the corrected gradient with pair weights ``2 mu_i / (mu_i + mu_j)``): across
+an interface its integral is still the jump of ``mu``, but it lies on the viscous side,
+where the plain gradient put half of it on the side of the other fluid, whose own ``mu /
+rho`` is then exceeded by ``mu_heavy / rho_light`` (at rho 1000 / 1 and mu 10 / 0.1 that
+made the explicit step unstable at 25 times the viscous limit of the light fluid).
+
+Time-step limit: ``1 / max_i d_i`` with ``d_i`` the diagonal of the viscous Laplacian
+at particle ``i`` (:func:`sphframe.operators.laplacian_rate`: ``(4 / tr a_i) / rho_i
+sum_j V_j mu_ij |F_ij|``, wall mirrors included). The off-diagonal entries of a row sum to
+at most its diagonal, so by Gershgorin's theorem a forward-Euler viscous step is stable
+below it on any particle distribution, with each particle's own ``rho_i`` and the pairs'
+harmonic ``mu_ij``; on a lattice it is ``0.208 h^2 rho / mu``, against the lattice's true
+limit ``0.348 h^2 rho / mu`` and Morris et al.'s (1997) ``0.125 h^2 rho / mu``, which this
+plugin applied to ``min(rho) / max(mu)`` over all fluids (issue 17): at rho 1000 / 1, mu
+10 / 0.1 the new limit is 110 times longer. It is recomputed at every force evaluation;
+before the first, the old bound stands.
 
 Energy budget: each step adds ``-dt m_i a_i . (v_i + v_i') / 2`` (the work of the viscous
 acceleration ``a_i`` at the mean of the velocity it was computed from and the velocity
@@ -29,7 +46,7 @@ from sphframe.plugin import Plugin
 from sphframe.scene import check_flag
 from sphframe.state import FieldSpec
 
-from ._viscosity_kernels import transpose_stress
+from ._viscosity_kernels import series_weights, transpose_stress
 
 
 class Viscosity(Plugin):
@@ -71,8 +88,12 @@ class Viscosity(Plugin):
         for k, fl in enumerate(scene.fluids):
             mu[:nf][state.phase[:nf] == k] = fl.mu
         self._varying = len({f.mu for f in scene.fluids}) > 1
+        # until the first force evaluation gives the operator's own limit (a scheme that
+        # chooses dt before its forces, after a restart): the bound of the stiffest pair
         self._limit = 0.125 * state.h**2 * min(f.rho for f in scene.fluids) / max(
             f.mu for f in scene.fluids)
+        self._rate = np.zeros(nf)
+        self._w_mu = np.empty(0)
         dim = state.dim
         self._acc = np.zeros((nf, dim))
         self._acc_t = np.zeros((nf, dim))
@@ -93,10 +114,16 @@ class Viscosity(Plugin):
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
                            divide=state.rho)
         acc += own
+        rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
+                                 divide=state.rho)
+        rmax = float(rate.max()) if nf else 0.0
+        self._limit = 1.0 / rmax if rmax > 0.0 else None
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
             gv = op.gradient(state, nbrs, state.v, self._grad_v)
-            gm = op.gradient(state, nbrs, mu, self._grad_mu)
+            self._w_mu = op.pair_buffer(self._w_mu, nbrs)
+            series_weights(nbrs.offsets, nbrs.j, mu, nf, self._w_mu)
+            gm = op.gradient(state, nbrs, mu, self._grad_mu, weights=self._w_mu[:nbrs.n_pairs])
             t = self._acc_t
             transpose_stress(gv, gm, state.rho, t)
             acc += t
@@ -126,5 +153,5 @@ class Viscosity(Plugin):
 
     @hookimpl
     def sph_dt_limit(self):
-        return (self._limit, "viscosity (0.125 h^2 rho/mu)",
+        return (self._limit, "viscosity (1 / max of the viscous Laplacian's diagonal)",
                 "the viscous limit dominates; a lower viscosity or coarser dx relaxes it")

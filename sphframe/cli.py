@@ -71,7 +71,7 @@ def cmd_run(args):
     sim, ds, wall = c.run(nx, t_end=args.t_end, out=out,
                           progress=False if args.quiet else None, threads=args.threads,
                           restart=args.restart, scheme=args.scheme, cfl=args.cfl,
-                          dt_fixed=args.dt_fixed, **params)
+                          dt_fixed=args.dt_fixed, dt_scale=args.dt_scale, **params)
     st = sim.state
     steps = st.step - first_step           # this run's steps, not those before a restart
     since = "" if t0 is None else f" from t = {t0:.6g} s"
@@ -111,7 +111,8 @@ def cmd_validate(args):
     ok = True
     for nx in nxs:
         r = c.validate(nx, progress=False, threads=args.threads, scheme=args.scheme,
-                       cfl=args.cfl, dt_fixed=args.dt_fixed, **params)
+                       cfl=args.cfl, dt_fixed=args.dt_fixed, dt_scale=args.dt_scale,
+                       **params)
         print(r.to_json(), flush=True)
         ok &= r.passed is not False
     return 0 if ok else 1
@@ -263,6 +264,9 @@ def build_parser():
                            help="Courant number instead of the case's")
             s.add_argument("--dt-fixed", type=float, default=None,
                            help="a fixed time step (s) instead of the stability limits")
+            s.add_argument("--dt-scale", type=float, default=None,
+                           help="factor on every stability limit, in (0, 4] (a stability "
+                                "sweep: 0.5 1 1.5)")
 
     s = sub.add_parser("run", help="run a case and write its history (netCDF)")
     common(s)

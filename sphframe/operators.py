@@ -20,6 +20,8 @@ without it a new array is returned.
   ``4 / tr a_i`` (``norm="trace"``, needs ``moment_trace``: exact for ``|x|^2`` on any
   neighbourhood), eq. 9's ``8 / (2 + tr a_i)`` (``"eq9"``) or the pressure equation's 2
   (``"pair"``).
+* :func:`laplacian_rate`: the stiffness of that Laplacian per particle, from which an
+  explicit diffusion's stable time step follows (Gershgorin).
 * :func:`pair_mean`: per-pair means of a per-particle value (harmonic, arithmetic, path
   averages across an interface placed by :func:`interface_distance`).
 * :func:`shepard`: kernel interpolation ``sum_j W_ij f_j / sum_j W_ij`` (eq. 13).
@@ -49,7 +51,7 @@ from .pairs import (
 )
 from .pairs import correction as _correction
 
-__all__ = ["gradient", "divergence", "laplacian", "pair_mean", "shepard",
+__all__ = ["gradient", "divergence", "laplacian", "laplacian_rate", "pair_mean", "shepard",
            "interface_distance", "EllipticSolver", "correction_tensors", "number_density",
            "MEANS", "NORMS"]
 
@@ -185,6 +187,29 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
                     rows, res.reshape(res.shape[0], u.shape[1]))
+    return res
+
+
+def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", divide=None,
+                   floor=0.5):
+    """The stiffness of :func:`laplacian` with the same arguments, per fluid particle: the
+    magnitude of its operator's diagonal, ``g_i / divide_i sum_j V_j c_ij |F_ij|`` (wall
+    mirrors with their ``1 + d_b / d_i``). An explicit (forward-Euler) step of
+    ``du/dt = laplacian(u)`` is stable for ``dt <= 1 / max(rate)`` on any particle
+    distribution (Gershgorin: the off-diagonal entries of a row sum to at most its
+    diagonal); on a full lattice with ``norm="trace"`` that is ``dt <= 0.208 h^2 / nu``
+    for ``coef = mu`` and ``divide = rho`` (the lattice's true limit is ``0.348 h^2 /
+    nu``). The diffusion limit for a plugin's own ``sph_dt_limit``. ``(n_fluid,)``."""
+    if norm not in NORMS:
+        raise ValueError(f"laplacian_rate: norm must be one of {list(NORMS)}, got {norm!r}")
+    tr_a = NONE if norm == "pair" else _quantity(state, "moment_trace",
+                                                 f"laplacian_rate(norm={norm!r})")
+    res = _rows(state, out, ())
+    kind, _, normal, offset = _bc_arrays(bc)
+    div = NONE if divide is None else np.asarray(divide, dtype=float)
+    pairs.laplacian_rate(nbrs.offsets, nbrs.j, nbrs.f, state.vol, state.x,
+                         _pair_array(coef, nbrs, "laplacian_rate"), state.n_fluid, kind,
+                         normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, res)
     return res
 
 

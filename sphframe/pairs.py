@@ -236,6 +236,43 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
 
 
 @nb.njit(parallel=True, cache=True)
+def laplacian_rate(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset, floor, norm,
+                   tr_a, divide, out):
+    """``out[i]``: the magnitude of the diagonal of :func:`laplacian`'s operator at row
+    ``i``, ``g_i / divide_i sum_j V_j c_ij |F_ij| beta_ij`` (``beta`` the mirror's
+    ``1 + d_b / d_i`` of a Dirichlet or Slip wall pair, 1 for a fluid pair, 0 for a pair
+    that drops out or a Neumann one, whose flux is known). The off-diagonal entries of a
+    row sum to at most its diagonal, so by Gershgorin every eigenvalue of the operator lies
+    in the disc of centre ``-out[i]`` and radius ``out[i]``, and a forward-Euler step of
+    ``du/dt = L u`` is stable for ``dt <= 1 / max_i out[i]``."""
+    n = offsets.shape[0] - 1
+    has_coef = coef.shape[0] > 0
+    has_bc = kind.shape[0] > 0
+    has_div = divide.shape[0] > 0
+    for i in nb.prange(n):
+        if norm == NORM_TRACE:
+            g = 4.0 / tr_a[i]
+        elif norm == NORM_EQ9:
+            g = 8.0 / (2.0 + tr_a[i])
+        else:
+            g = 2.0
+        if has_div:
+            g = g / divide[i]
+        s = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            ck = coef[k] if has_coef else 1.0
+            if jj < n_fluid:
+                s -= vol[jj] * ck * f[k]
+                continue
+            kb = kind[jj] if has_bc else DROP
+            if kb == DIRICHLET or kb == SLIP:
+                di, db = wall_distances(x, i, jj, normal, offset, floor)
+                s -= vol[jj] * ck * f[k] * (1.0 + db / di)
+        out[i] = g * s
+
+
+@nb.njit(parallel=True, cache=True)
 def shepard(offsets, j, w, w0, phi, n_limit, weight, out):
     """Kernel-smoothed field ``sum_j W_ij a_j phi_j / sum_j W_ij a_j`` over the particle
     itself (``W(0)``) and its neighbours ``j < n_limit`` (eq. 13 for the colour), with

@@ -113,6 +113,9 @@ class Scene:
     dt_min : float, optional
         A step shorter than this stops the run (``SimulationDiverged``); default a millionth
         of the first step.
+    dt_scale : float
+        Factor on every stability limit (CFL, force and the plugins' limits; not
+        ``dt_max``), in (0, 4]; 1 by default. A stability sweep runs 0.5, 1 and 1.5.
     dt_fixed : float, optional
         Use this time step whatever the stability limits say (time-step studies; the
         guards still watch the run).
@@ -150,6 +153,7 @@ class Scene:
     volume_relaxation: float = 0.0
     dt_min: float | None = None
     dt_fixed: float | None = None
+    dt_scale: float = 1.0
     max_kinetic_energy: float | None = None
     name: str = "scene"
     meta: dict = field(default_factory=dict)
@@ -176,6 +180,8 @@ class Scene:
                                    allow_none=True)
         self.dt_min = check_number("Scene", "dt_min", self.dt_min, lo=0.0, lo_open=True,
                                    allow_none=True)
+        self.dt_scale = check_number("Scene", "dt_scale", self.dt_scale, lo=0.0, hi=4.0,
+                                     lo_open=True)
         self.dt_fixed = check_number("Scene", "dt_fixed", self.dt_fixed, lo=0.0, lo_open=True,
                                      allow_none=True)
         self.max_kinetic_energy = check_number("Scene", "max_kinetic_energy",

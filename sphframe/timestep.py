@@ -7,12 +7,29 @@ import math
 import numpy as np
 
 
-def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None):
+def interface_density(scene):
+    """The least mean density ``(rho_a + rho_b) / 2`` over the pairs of a dispersed and a
+    bulk fluid that can meet at an interface (every pair of fluids when none is
+    dispersed): the inertia of a capillary wave on the interface between ``a`` and ``b``,
+    whose dispersion is ``omega^2 = gamma k^3 / (rho_a + rho_b)``, so that the explicit
+    capillary limit is ``sqrt(rho_mean dx^3 / (2 pi gamma))`` (Brackbill, Kothe & Zemach
+    1992, eq. 61). With one fluid: its density."""
+    rho = [f.rho for f in scene.fluids]
+    disp = list(scene.dispersed)
+    pairs = [(a, b) for a in range(len(rho)) for b in range(a + 1, len(rho))
+             if disp[a] != disp[b] or not any(disp)]
+    if not pairs:
+        return float(min(rho))
+    return float(min(0.5 * (rho[a] + rho[b]) for a, b in pairs))
+
+
+def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0):
     """Return ``(dt, reason, hint)``.
 
     ``cfl h / |v|max`` (paper: C = 0.25), a force limit ``0.25 sqrt(h / |a|max)`` from the
     current accelerations, each plugin's ``(dt, reason)`` or ``(dt, reason, hint)`` and the
-    scene's ``dt_max``; ``hint`` is what the limiting plugin says to change when its limit
+    scene's ``dt_max``; every limit but ``dt_max`` times ``scale``;
+    ``hint`` is what the limiting plugin says to change when its limit
     collapses ("" for the core's own limits: the guards know those).
     """
     h = state.h
@@ -32,6 +49,8 @@ def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None):
         dt, reason, *hint = lim
         if dt is not None and dt > 0.0:
             cands.append((float(dt), str(reason), str(hint[0]) if hint else ""))
+    if scale != 1.0:
+        cands = [(dt * scale, reason, hint) for dt, reason, hint in cands]
     if dt_max is not None:
         cands.append((float(dt_max), "dt_max", ""))
     if not cands:

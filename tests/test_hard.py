@@ -27,22 +27,27 @@ VOLUME_TOL = 5e-3           # Taylor-Green total particle volume: measured drift
 
 def test_laplace_drop_density_ratio_1000_viscosity_ratio_100():
     """A drop 1000 times lighter and 100 times less viscous than the bulk, nx = 20, 1500
-    steps (t = 0.019 s, the viscous limit 1.28e-5 s of the light phase sets dt).
+    steps at the stability limits (dt about 1e-3 s, capillary; the former viscous limit
+    of min(rho) / max(mu), 1.28e-5 s, took the same 1500 steps to t = 0.0192 s).
 
-    Measured: drop area drift 1.5e-5, kinetic energy rising to 3.1e-8 J/m (5e-5 of the
-    surface energy 2 pi r gamma), capillary number of the spurious currents at most 0.020
-    (the pressure-jump diagnostic is NaN at this resolution: no particle lies deeper
-    than 3h inside the drop).
+    Measured (issue 17's limits): 1390 steps to t = 1.92 s; drop area drift 1.6e-4 by
+    t = 0.0192 s (the span and tolerance of the former test, then 1.5e-5 in 1500 steps)
+    and 6.8e-3 by t = 1.92 s, against the laplace case's area tolerance of 1 % (validation
+    table); kinetic energy at most 2.3e-6 of the surface energy 2 pi r gamma; capillary
+    number of the spurious currents at most 0.022 (the pressure-jump diagnostic is NaN at
+    this resolution: no particle lies deeper than 3h inside the drop).
     """
     n_steps = 1500
     sc = laplace_scene(20, rho_ratio=1000, mu_ratio=100)
     m = sc.meta
     surface_energy = 2 * math.pi * m["r"] * m["gamma"]
-    dt = 0.125 * sc.h**2 * (m["rho"] / m["rho_ratio"]) / m["mu"]
-    sim, ds, _ = run_hard(sc, n_steps, output_every=n_steps * dt / 10,
+    early = 1500 * 0.125 * sc.h**2 * (m["rho"] / m["rho_ratio"]) / m["mu"]
+    sim, ds, _ = run_hard(sc, n_steps, output_every=early / 4,
                           ke_bound=1e-3 * surface_energy)
-    assert ds.sizes["time"] >= 10
-    assert_healthy(sim, ds, n_steps=n_steps, ke_max=1e-3 * surface_energy, area_tol=2e-4)
+    assert sim.state.t > 50 * early             # the step is no longer the old bound's
+    assert_healthy(sim, ds, n_steps=n_steps, ke_max=1e-3 * surface_energy, area_tol=1e-2)
+    assert relative_drift(ds.drop_area.sel(time=slice(0.0, early * (1 + 1e-9))).values) \
+        <= 2e-4
     assert np.nanmax(ds.capillary_number.values) < 0.05
     # the scene is symmetric: the drop stays put (measured centroid shift 1.4e-10 dx)
     cx, cy = ds.drop_centroid_x.values, ds.drop_centroid_y.values

@@ -69,6 +69,7 @@ CASES = {
                              ["viscosity", "mu = 0"]),
     "cfl": (lambda: scene(cfl=1.5), ["cfl = 1.5", "(0, 1]"]),
     "dt_max": (lambda: scene(dt_max=0.0), ["dt_max = 0"]),
+    "dt_scale": (lambda: scene(dt_scale=5.0), ["dt_scale = 5.0", "(0, 4]"]),
     "volume_relaxation": (lambda: scene(volume_relaxation=2.0),
                           ["volume_relaxation = 2.0", "[0, 1]"]),
     "pressure_reference": (lambda: scene(pressure_reference="up"),

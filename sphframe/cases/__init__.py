@@ -243,19 +243,20 @@ class Case:
                       provenance=provenance(sim))
 
     def run(self, nx=None, t_end=None, out=None, progress=False, threads=None, restart=None,
-            scheme=None, cfl=None, dt_fixed=None, **params):
+            scheme=None, cfl=None, dt_fixed=None, dt_scale=None, **params):
         """Build, run and return ``(simulation, dataset, wall seconds)``.
 
         ``restart``: a history file written by this case at the same ``nx`` and parameters;
         the run continues from its last record and appends to it (unless ``out`` names
         another file). ``scheme`` names the time-stepping scheme (default the scene's);
-        ``cfl`` and ``dt_fixed`` replace the scene's Courant number and fixed step.
+        ``cfl``, ``dt_fixed`` and ``dt_scale`` replace the scene's Courant number, fixed
+        step and factor on the stability limits.
         """
         from ..integrator import Simulation
 
         nx = self.check_nx(self.default_nx if nx is None else nx)
         scene = self.scene(nx, **params)
-        set_stepping(scene, cfl=cfl, dt_fixed=dt_fixed)
+        set_stepping(scene, cfl=cfl, dt_fixed=dt_fixed, dt_scale=dt_scale)
         sim = Simulation(scene, threads=threads, scheme=scheme)
         if restart is not None:
             sim.restart(restart)
@@ -267,10 +268,11 @@ class Case:
         return sim, ds, time.perf_counter() - t0
 
     def validate(self, nx=None, out=None, progress=False, threads=None, scheme=None, cfl=None,
-                 dt_fixed=None, **params) -> Result:
+                 dt_fixed=None, dt_scale=None, **params) -> Result:
         nx = self.check_nx(self.default_nx if nx is None else nx)
         sim, ds, wall = self.run(nx, out=out, progress=progress, threads=threads,
-                                 scheme=scheme, cfl=cfl, dt_fixed=dt_fixed, **params)
+                                 scheme=scheme, cfl=cfl, dt_fixed=dt_fixed,
+                                 dt_scale=dt_scale, **params)
         value, ref, extra = self.evaluate(ds, sim.scene)
         return self.result(nx, sim, value, ref, extra, wall)
 
@@ -297,12 +299,16 @@ RELAXATION_PARAMS = {
 }
 
 
-def set_stepping(scene, cfl=None, dt_fixed=None):
-    """Replace a built scene's Courant number and fixed step (checked like the scene's)."""
+def set_stepping(scene, cfl=None, dt_fixed=None, dt_scale=None):
+    """Replace a built scene's Courant number, fixed step and factor on the stability
+    limits (checked like the scene's)."""
     if cfl is not None:
         scene.cfl = check_number("Scene", "cfl", cfl, lo=0.0, hi=1.0, lo_open=True)
     if dt_fixed is not None:
         scene.dt_fixed = check_number("Scene", "dt_fixed", dt_fixed, lo=0.0, lo_open=True)
+    if dt_scale is not None:
+        scene.dt_scale = check_number("Scene", "dt_scale", dt_scale, lo=0.0, hi=4.0,
+                                      lo_open=True)
     return scene
 
 
@@ -317,6 +323,8 @@ def stepping_extra(sim) -> dict:
         out["cfl"] = scene.cfl
         if scene.dt_fixed is not None:
             out["dt_fixed"] = scene.dt_fixed
+        if getattr(scene, "dt_scale", 1.0) != 1.0:
+            out["dt_scale"] = scene.dt_scale
     return out
 
 

@@ -151,7 +151,7 @@ class EHDDrop(Case):
         }
 
     def validate(self, nx=None, out=None, progress=False, threads=None, cases=None,
-                 scheme=None, cfl=None, dt_fixed=None, **params):
+                 scheme=None, cfl=None, dt_fixed=None, dt_scale=None, **params):
         """Every (S, R, Ca_E) of :data:`VALIDATION_SET` (or ``cases``): one Result whose
         value is the worst ratio D_N / D_F and whose extra holds the table. Given any of
         ``S``, ``R``, ``ca_e``: that one case, value D_N against D_F."""
@@ -169,7 +169,8 @@ class EHDDrop(Case):
                                  f"not both")
         if cases is None and {"S", "R", "ca_e"} & set(params):
             res = Case.validate(self, nx, out=out, progress=progress, threads=threads,
-                                scheme=scheme, cfl=cfl, dt_fixed=dt_fixed, **params)
+                                scheme=scheme, cfl=cfl, dt_fixed=dt_fixed,
+                                dt_scale=dt_scale, **params)
             res.extra["D_N_over_D_F"] = res.value / res.reference
             return res
         rows, steps, t0 = [], 0, time.perf_counter()
@@ -184,7 +185,7 @@ class EHDDrop(Case):
             t1 = time.perf_counter()
             sim, ds, _ = Case.run(self, nx, progress=progress, threads=threads, S=S, R=R,
                                   ca_e=ca, scheme=scheme, cfl=cfl, dt_fixed=dt_fixed,
-                                  **params)
+                                  dt_scale=dt_scale, **params)
             d, ref, extra = self.evaluate(ds, sim.scene)
             extra.update(D_N=d, D_F=ref, wall_s=round(time.perf_counter() - t1, 2),
                          steps=sim.state.step)

@@ -121,7 +121,7 @@ class LaplaceSweep(Laplace):
     params = {k: v for k, v in Laplace.params.items() if k not in ("gamma", "r")}
 
     def validate(self, nx=None, out=None, progress=False, threads=None, scheme=None, cfl=None,
-                 dt_fixed=None, **params):
+                 dt_fixed=None, dt_scale=None, **params):
         import time
 
         nx = self.check_nx(self.default_nx if nx is None else nx)
@@ -130,7 +130,7 @@ class LaplaceSweep(Laplace):
         jumps, areas, steps, t0 = [], [], 0, time.perf_counter()
         for g in self.gammas:
             sim, ds, _ = Laplace.run(self, nx, progress=progress, threads=threads,
-                                     scheme=scheme, cfl=cfl, dt_fixed=dt_fixed,
+                                     scheme=scheme, cfl=cfl, dt_fixed=dt_fixed, dt_scale=dt_scale,
                                      **{**params, "gamma": g, "r": r})
             dp, _ = window_mean(ds, "pressure_jump")
             jumps.append(dp)

@@ -142,7 +142,7 @@ class Scheme:
             dt, reason, hint = sc.dt_fixed, "dt_fixed", ""
         else:
             dt, reason, hint = choose_dt(st, sc.cfl, self.hook.sph_dt_limit(state=st),
-                                         sc.dt_max, acc)
+                                         sc.dt_max, acc, sc.dt_scale)
         st.dt_hint = hint
         if not (dt > 0.0 and math.isfinite(dt)):
             from ..guards import SimulationDiverged
