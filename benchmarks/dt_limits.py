@@ -10,7 +10,8 @@ Cases: ``bubble-1000`` (issue 17's rising bubble of rho 1000 / 1, mu 10 / 0.1, g
 test case 2; its figures V_max and y(3) must agree with the 0.5x run's within 2 %),
 ``bubble-breakup`` and ``hysing`` at their default resolutions (figures within the
 validation table's tolerances of the 0.5x run's: hysing V_max 3 %, its time 5 %, c_min
-and y(3) 0.01).
+and y(3) 0.01; bubble-breakup's area 0.01), ``bubble-rise`` (a report: its differences
+are printed, not judged).
 """
 
 from __future__ import annotations
@@ -72,6 +73,11 @@ CASES = {
                        case_figures("bubble-breakup", ("t_star_reached", "max_pieces",
                                                        "min_circularity")),
                        {"value": ("abs", 0.01)}),
+    "bubble-rise": (case_run("bubble-rise"),
+                    case_figures("bubble-rise", ("max_rise_velocity", "centroid_rise_over_r",
+                                                 "area_change")),
+                    {"value": ("rel", None), "max_rise_velocity": ("rel", None),
+                     "centroid_rise_over_r": ("rel", None)}),
     "hysing": (case_run("hysing"),
                case_figures("hysing", ("t_V_max", "c_min", "t_c_min", "y_end")),
                {"value": ("rel", 0.03), "t_V_max": ("rel", 0.05), "c_min": ("abs", 0.01),
@@ -86,8 +92,8 @@ def run(name, scale):
     scheme = sim._scheme
     orig = scheme.choose_step
 
-    def counted(acc, t_stop):
-        out = orig(acc, t_stop)
+    def counted(*args):
+        out = orig(*args)
         reasons[out[1].split(" (")[0]] += 1
         return out
     scheme.choose_step = counted
@@ -123,7 +129,8 @@ def compare(name, rows):
             if a is None or b is None:
                 continue
             d = (a - b) / abs(b) if kind == "rel" else a - b
-            diffs[key] = {"diff": round(d, 5), "tolerance": t, "within": abs(d) <= t}
+            diffs[key] = {"diff": round(d, 5), "tolerance": t,
+                          "within": None if t is None else abs(d) <= t}
         out[f"x{s:g}"] = diffs
         out[f"speedup_x{s:g}"] = round(base["steps"] / max(r["steps"], 1), 2)
     return out

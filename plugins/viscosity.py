@@ -25,8 +25,10 @@ below it on any particle distribution, with each particle's own ``rho_i`` and th
 harmonic ``mu_ij``; on a lattice it is ``0.208 h^2 rho / mu``, against the lattice's true
 limit ``0.348 h^2 rho / mu`` and Morris et al.'s (1997) ``0.125 h^2 rho / mu``, which this
 plugin applied to ``min(rho) / max(mu)`` over all fluids (issue 17): at rho 1000 / 1, mu
-10 / 0.1 the new limit is 110 times longer. It is recomputed at every force evaluation;
-before the first, the old bound stands.
+10 / 0.1 the step at dx = 1/40 is 2e-3 s instead of 2e-5 s. It is computed when the
+step is chosen, at the positions of the last force evaluation, and scaled by the
+scheme's ``explicit_diffusion`` (0.5 for ``ipc2``, whose viscous update is stable to half
+of Euler's ``dt |lambda|``).
 
 Energy budget: each step adds ``-dt m_i a_i . (v_i + v_i') / 2`` (the work of the viscous
 acceleration ``a_i`` at the mean of the velocity it was computed from and the velocity
@@ -82,17 +84,15 @@ class Viscosity(Plugin):
                                     "since the start", owner=self.name)]
 
     @hookimpl
-    def sph_configure(self, scene, state):
+    def sph_configure(self, scene, state, scheme):
         mu = state["mu"]
         nf = state.n_fluid
         for k, fl in enumerate(scene.fluids):
             mu[:nf][state.phase[:nf] == k] = fl.mu
         self._varying = len({f.mu for f in scene.fluids}) > 1
-        # until the first force evaluation gives the operator's own limit (a scheme that
-        # chooses dt before its forces, after a restart): the bound of the stiffest pair
-        self._limit = 0.125 * state.h**2 * min(f.rho for f in scene.fluids) / max(
-            f.mu for f in scene.fluids)
+        self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
         self._rate = np.zeros(nf)
+        self._mu_dt = np.empty(0)
         self._w_mu = np.empty(0)
         dim = state.dim
         self._acc = np.zeros((nf, dim))
@@ -114,10 +114,6 @@ class Viscosity(Plugin):
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
                            divide=state.rho)
         acc += own
-        rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
-                                 divide=state.rho)
-        rmax = float(rate.max()) if nf else 0.0
-        self._limit = 1.0 / rmax if rmax > 0.0 else None
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
             gv = op.gradient(state, nbrs, state.v, self._grad_v)
@@ -152,6 +148,16 @@ class Viscosity(Plugin):
             "work)")}
 
     @hookimpl
-    def sph_dt_limit(self):
-        return (self._limit, "viscosity (1 / max of the viscous Laplacian's diagonal)",
+    def sph_dt_limit(self, state, nbrs):
+        # at the positions the step is chosen at (the forces' own after a force
+        # evaluation; after a restart, before one, the same positions' lists)
+        self._mu_dt = op.pair_buffer(self._mu_dt, nbrs)
+        mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_dt)
+        rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
+                                 divide=state.rho)
+        rmax = float(rate.max()) if state.n_fluid else 0.0
+        if not rmax > 0.0:
+            return None
+        return (self._stability / rmax,
+                "viscosity (1 / max of the viscous Laplacian's diagonal)",
                 "the viscous limit dominates; a lower viscosity or coarser dx relaxes it")

@@ -118,10 +118,14 @@ def sph_forces(state, nbrs, acc):
 
 
 @hookspec
-def sph_dt_limit(state):
+def sph_dt_limit(state, nbrs):
     """Return ``(dt_max, reason)`` or ``(dt_max, reason, hint)`` or None; the step is the
     minimum of all limits and the CFL limit ``0.25 h / |v|max``. ``hint`` says what to
-    change when this limit collapses (the run guards print it)."""
+    change when this limit collapses (the run guards print it). ``nbrs``: the neighbour
+    lists of the positions the step is chosen at (those of the last force evaluation),
+    for a limit from the discrete operators (:func:`sphframe.operators.laplacian_rate`).
+    An explicit force's limit for forward Euler is scaled by the scheme's
+    ``explicit_diffusion`` (told in ``sph_configure``)."""
 
 
 @hookspec

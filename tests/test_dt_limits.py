@@ -41,8 +41,8 @@ def _cloud(periodic, jitter, seed=3, nx=20):
 
 def _limit(sim, name):
     """The ``(dt, reason, hint)`` of the plugin whose reason starts with ``name``."""
-    return next(lim for lim in sim._scheme.hook.sph_dt_limit(state=sim.state)
-                if lim and lim[1].startswith(name))
+    found = sim._scheme.hook.sph_dt_limit(state=sim.state, nbrs=sim.model.current_geometry())
+    return next(lim for lim in found if lim and lim[1].startswith(name))
 
 
 def _euler_growth(st, nb, coef, bc, factor, steps=150, seed=1):

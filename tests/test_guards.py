@@ -15,7 +15,8 @@ from sphframe.plugins import Walls
 def test_time_step_far_above_the_limit_stops_with_diagnosis(tmp_path):
     sc = laplace_scene(20)
     sim = Simulation(sc)
-    limit = min(lim[0] for lim in sim.pm.hook.sph_dt_limit(state=sim.state) if lim)
+    found = sim.pm.hook.sph_dt_limit(state=sim.state, nbrs=sim.model.current_geometry())
+    limit = min(lim[0] for lim in found if lim)
     sc.dt_fixed = 200 * limit
     out = tmp_path / "unstable.nc"
     with pytest.raises(SimulationDiverged) as e:

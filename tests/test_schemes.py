@@ -94,7 +94,8 @@ def test_guard_trips_and_rolls_back(scheme, tmp_path):
 
     sc = laplace_scene(20)
     sim = Simulation(sc, scheme=scheme)
-    limit = min(lim[0] for lim in sim.pm.hook.sph_dt_limit(state=sim.state) if lim)
+    found = sim.pm.hook.sph_dt_limit(state=sim.state, nbrs=sim.model.current_geometry())
+    limit = min(lim[0] for lim in found if lim)
     sc.dt_fixed = 200 * limit
     out = tmp_path / "unstable.nc"
     with pytest.raises(SimulationDiverged) as e:

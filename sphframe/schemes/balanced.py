@@ -113,7 +113,7 @@ class BalancedScheme(Scheme):
         nb = self.begin_step()
         sw = Stopwatch(self.timers)
         acc = self.evaluate_forces(nb, sw)
-        dt, reason, dt_natural = self.choose_step(acc, t_stop)
+        dt, reason, dt_natural = self.choose_step(acc, t_stop, nb)
         st.dt, st.dt_reason = dt, reason
         v = st.v
         self._vold[:] = v[:nf]

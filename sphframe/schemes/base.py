@@ -55,6 +55,10 @@ class Scheme:
     #: whether force densities enter as ``f / rho_i`` with the particle's own density
     #: (plugins that offer another density scaling then use this one)
     own_density_forces = False
+    #: the stable ``dt |lambda|`` of an explicit diffusion (a force linear in ``v`` with a
+    #: real negative spectrum ``lambda``) relative to forward Euler's 2: plugins scale
+    #: their forward-Euler limits by it
+    explicit_diffusion = 1.0
     #: core quantities the step reads (:data:`sphframe.state.QUANTITIES`)
     requires = ("correction_fluid",)
 
@@ -131,17 +135,22 @@ class Scheme:
         sw.lap("forces")
         return acc
 
-    def choose_step(self, acc, t_stop):
+    def choose_step(self, acc, t_stop, nb=None):
         """``(dt, reason, dt_natural)``: the scene's fixed step or the stability limits
         (CFL, forces from ``acc``, the plugins' limits, ``dt_max``), shortened so that
         ``t_stop`` is reached in equal steps, never with a sliver (the pressure of a very
-        short step is dominated by the 1/dt cleaning of the old divergence)."""
+        short step is dominated by the 1/dt cleaning of the old divergence). ``nb``: the
+        neighbour lists the plugins' limits are computed on (None: those of the current
+        positions)."""
         st = self.state
         sc = self.scene
         if sc.dt_fixed is not None:
             dt, reason, hint = sc.dt_fixed, "dt_fixed", ""
         else:
-            dt, reason, hint = choose_dt(st, sc.cfl, self.hook.sph_dt_limit(state=st),
+            if nb is None:
+                nb = self.model.current_geometry()
+            dt, reason, hint = choose_dt(st, sc.cfl,
+                                         self.hook.sph_dt_limit(state=st, nbrs=nb),
                                          sc.dt_max, acc, sc.dt_scale)
         st.dt_hint = hint
         if not (dt > 0.0 and math.isfinite(dt)):

@@ -136,6 +136,14 @@ class IPC2Scheme(BalancedScheme):
         return {**super().params(), "pressure_filter": list(FILTER)}
 
     # ---- the step ---------------------------------------------------------------------
+    #: the viscous force of a step is evaluated with the velocity ``v^n + dt F^n`` and
+    #: enters with ``a^n`` of the last step (trapezoidal): for ``dv/dt = lambda v`` the
+    #: state ``(v, dt a)`` is multiplied by ``[[1 + z/2, (1 + z)/2], [z, z]]``, ``z =
+    #: lambda dt``, whose eigenvalues reach modulus 1 at ``z = -1`` (``mu = -1``), half
+    #: of Euler's ``z = -2`` (Couette nx = 20 at Euler's limit: 8 % error, at 0.8 of it
+    #: 0.36 %)
+    explicit_diffusion = 0.5
+
     def step(self, t_stop=None) -> None:
         m = self.model
         st = self.state
@@ -151,7 +159,7 @@ class IPC2Scheme(BalancedScheme):
         if st.step == 0:
             dt, reason = self._start(nb, t_stop, sw)
         else:
-            dt, reason, _ = self.choose_step(F, t_stop)
+            dt, reason, _ = self.choose_step(F, t_stop, nb)
         dt_prev = st.dt
         st.dt, st.dt_reason = dt, reason
         v = st.v
@@ -237,7 +245,7 @@ class IPC2Scheme(BalancedScheme):
         st = self.state
         nf = st.n_fluid
         acc = self.evaluate_forces(nb, sw)
-        dt, reason, _ = self.choose_step(acc, t_stop)
+        dt, reason, _ = self.choose_step(acc, t_stop, nb)
         a0 = acc.copy()
         # the initial velocity, discretely divergence-free at x^0 (no balanced force:
         # it is a projection of the given field, not a time step)

@@ -91,7 +91,7 @@ class PaperScheme(Scheme):
         nb = self.begin_step()                      # x^n: psi^n, V = 1/psi^n, a_i
         sw = Stopwatch(self.timers)
         acc = self.evaluate_forces(nb, sw)
-        dt, reason, _ = self.choose_step(acc, t_stop)
+        dt, reason, _ = self.choose_step(acc, t_stop, nb)
         st.dt, st.dt_reason = dt, reason
         v, x = st.v, st.x
         self._vold[:] = v[:nf]
