@@ -51,6 +51,11 @@ from sphframe.state import FieldSpec
 from ._viscosity_kernels import series_weights, transpose_stress
 
 
+def _geometry_key(nbrs):
+    """What identifies the lists' current geometry: each refresh counts one update."""
+    return (id(nbrs), nbrs.n_updates)
+
+
 class Viscosity(Plugin):
     """Viscous stresses with each fluid's ``mu``.
 
@@ -93,6 +98,7 @@ class Viscosity(Plugin):
         self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
         self._rate = np.zeros(nf)
         self._mu_dt = np.empty(0)
+        self._mu_key = None
         self._w_mu = np.empty(0)
         dim = state.dim
         self._acc = np.zeros((nf, dim))
@@ -111,6 +117,7 @@ class Viscosity(Plugin):
         self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
         mu = state["mu"]
         mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
+        self._mu_key = _geometry_key(nbrs)
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
                            divide=state.rho)
         acc += own
@@ -151,8 +158,11 @@ class Viscosity(Plugin):
     def sph_dt_limit(self, state, nbrs):
         # at the positions the step is chosen at (the forces' own after a force
         # evaluation; after a restart, before one, the same positions' lists)
-        self._mu_dt = op.pair_buffer(self._mu_dt, nbrs)
-        mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_dt)
+        if self._mu_key == _geometry_key(nbrs):
+            mu_ij = self._mu_ij                 # the forces' own, same lists
+        else:
+            self._mu_dt = op.pair_buffer(self._mu_dt, nbrs)
+            mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_dt)
         rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
                                  divide=state.rho)
         rmax = float(rate.max()) if state.n_fluid else 0.0
