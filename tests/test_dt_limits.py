@@ -163,3 +163,20 @@ def test_capillary_limit_uses_the_mean_density():
     h = sim.state.h
     expect = 0.25 * math.sqrt(500.5 * h**3 / (2 * math.pi * gamma))
     assert _limit(sim, "surface tension")[0] == pytest.approx(expect)
+
+
+def test_dt_scale_multiplies_the_stability_limits_but_not_dt_max():
+    def first_dt(**kw):
+        sim = Simulation(Scene(domain=Box(1.0, 1.0), dx=0.05, boundaries=[Walls()],
+                               physics=["viscosity"], fluids=[Fluid("w", rho=1.0, mu=0.1)],
+                               **kw))
+        sim.step()
+        return sim.state.dt, sim.state.dt_reason
+
+    dt1, why = first_dt(dt_max=1.0)
+    assert why.startswith("viscosity")
+    dt_half, _ = first_dt(dt_max=1.0, dt_scale=0.5)
+    assert dt_half == pytest.approx(0.5 * dt1, rel=1e-12)
+    # dt_max is a bound of its own: not scaled
+    dt_cap, why = first_dt(dt_max=0.5 * dt1, dt_scale=2.0)
+    assert why == "dt_max" and dt_cap == pytest.approx(0.5 * dt1)
