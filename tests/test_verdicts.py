@@ -325,7 +325,9 @@ def test_hysing_scene_is_test_case_1():
     assert sc.plugin("walls").kinds == {"left": "free-slip", "right": "free-slip",
                                         "bottom": "no-slip", "top": "no-slip"}
     assert sc.meta["Re"] == pytest.approx(35.0) and sc.meta["Eo"] == pytest.approx(10.0)
-    assert sc.volume_relaxation == 0.05
+    # relaxation as a rate: t_c / 20 with t_c = sqrt(rho r^3 / gamma)
+    assert sc.volume_relaxation_time == pytest.approx((1000.0 * 0.25**3 / 24.5) ** 0.5 / 20)
+    assert sc.volume_relaxation == 0.0
     assert cases.get("hysing").scene(40, volume_relaxation=0.0).volume_relaxation == 0.0
     with pytest.raises(ValueError, match="volume_relaxation = 2.0 is out of range"):
         cases.get("hysing").scene(40, volume_relaxation=2.0)

@@ -8,8 +8,8 @@ Box 1 x 2 m, bubble r = 0.25 m at (0.5, 0.5); bulk rho 1000, mu 10; bubble rho 1
 g = 0.98 m s-2, sigma = 24.5 N/m (Re = 35, Eo = 10, the fluids of the paper's
 ``bubble-rise``); no-slip top and bottom, free-slip sides; t from 0 to 3 s. ``nx`` counts
 particles across the width (default 60, dx = 1/60 m: 15 particles per radius, the
-cheapest of 40 / 60 / 80 that meets every tolerance of the validation table: at 40 the
-time of c_min and y(3) miss narrowly, measured in the README).
+cheapest of 40 / 60 / 80 that meets every tolerance of the validation table, measured in
+the README).
 
 The benchmark's quantities, each against the converged reference (TP2D) from the
 validation table (``sphframe/cases/validation.csv``): the maximum rise velocity ``V_max``
@@ -20,16 +20,22 @@ the phase indicator) and its time, and the centroid height at t = 3 s. Records e
 0.02 s; each extremum is the vertex of the parabola through the extreme record and its
 two neighbours.
 
-Volume relaxation (``Scene.volume_relaxation``) is a case parameter, default 0.05 per step
-as in ``bubble-rise``: without it the bubble loses 0.4 % of its area by t = 3 at nx = 80
-(with it +5e-4), and a smaller bubble rises less (y(3) 1.0745 against 1.0814).
+Volume relaxation is on, as a time constant (``Scene.volume_relaxation_time``, case
+parameter ``volume_relaxation_time``; ``volume_relaxation`` still gives the older per-step
+fraction): tau = t_c / 20 with t_c = sqrt(rho_bulk r^3 / gamma) = 0.80 s the capillary
+time, 0.040 s, the rate that the former 5 % per step had at nx 60 under the time-step
+limits of issue 17 (dt = 2e-3 s). Without relaxation the bubble loses 0.4 % of its area
+by t = 3 at nx = 80 (with it +5e-4), and a smaller bubble rises less (y(3) 1.0745 against
+1.0814). As a rate it no longer depends on dt: halving the step (``--dt-scale 0.5``)
+used to double it.
 """
 
 from __future__ import annotations
 
 from .. import diagnostics as dg
-from . import Case, Param
+from . import RELAXATION_PARAMS, Case, relaxation
 from .bubble import bubble_scene
+from .laplace import capillary_time
 
 
 class Hysing(Case):
@@ -43,19 +49,20 @@ class Hysing(Case):
     r, rho_bulk, mu_bulk, rho_bubble, mu_bubble, gamma, g = 0.25, 1000.0, 10.0, 100.0, 1.0, \
         24.5, 0.98
     width, height, t_final, record_every = 1.0, 2.0, 3.0, 0.02
-    params = {"volume_relaxation": Param(lo=0.0, hi=1.0, help="Scene.volume_relaxation")}
+    params = dict(RELAXATION_PARAMS)
 
-    def scene(self, nx, volume_relaxation=0.05, **params):
+    def scene(self, nx, volume_relaxation=None, volume_relaxation_time=None, **params):
         r, g = self.r, self.g
         d = 2 * r
+        relax = relaxation(capillary_time(self.rho_bulk, r, self.gamma) / 20.0,
+                           volume_relaxation, volume_relaxation_time)
         return bubble_scene(
             self.name, nx, self.width, self.height, (0.5, 0.5), r, g,
             (self.rho_bulk, self.mu_bulk), (self.rho_bubble, self.mu_bubble), self.gamma,
             dict(left="free-slip", right="free-slip", bottom="no-slip", top="no-slip"),
-            {"volume_relaxation": volume_relaxation},
+            relax,
             {"Re": self.rho_bulk * g**0.5 * d**1.5 / self.mu_bulk,
-             "Eo": self.rho_bulk * g * d**2 / self.gamma,
-             "volume_relaxation": volume_relaxation})
+             "Eo": self.rho_bulk * g * d**2 / self.gamma, **relax})
 
     def t_end(self, scene):
         return self.t_final
@@ -77,4 +84,5 @@ class Hysing(Case):
             "area_change": float(a[-1] / a[0] - 1.0),
             "final_circularity": float(ds["circularity"].values[-1]),
             "Re": scene.meta["Re"], "Eo": scene.meta["Eo"],
-            "volume_relaxation": scene.meta["volume_relaxation"]}
+            **{k: scene.meta[k] for k in ("volume_relaxation", "volume_relaxation_time")
+               if k in scene.meta}}
