@@ -75,7 +75,10 @@ import numpy as np
 
 from sphframe import operators as op
 from sphframe.boundary import Dirichlet
-from sphframe.geometry import SIDE_AXIS, SIDES
+from sphframe.geometry import SIDE_AXIS, sides_for
+
+#: the sides of the 2D domains the plugin supports (3D is refused: ``dimensions``)
+SIDES = sides_for(2)
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number

@@ -15,22 +15,38 @@ from sphframe.scene import check_number
 
 
 class Gravity(Plugin):
-    """Uniform body acceleration ``g`` (m s-2), default ``(0, -9.81)``.
+    """Uniform body acceleration ``g`` (m s-2), one component per axis: default
+    ``(0, -9.81)`` in 2D and ``(0, -9.81, 0)`` in 3D (y is up in both).
 
     Time-step limit ``0.25 sqrt(h / |g|)``.
     """
 
     name = "gravity"
+    dimensions = (2, 3)
 
-    def __init__(self, g=(0.0, -9.81)):
+    def __init__(self, g=None):
+        self.default = g is None
+        if g is None:
+            g = (0.0, -9.81)
         try:
-            gx, gy = (float(c) for c in g)
+            comps = [float(c) for c in g]
         except (TypeError, ValueError):
-            raise ValueError(f"gravity: g must be a 2-vector (gx, gy) in m s-2, "
-                             f"got {g!r}") from None
-        check_number("gravity", "g[0]", gx)
-        check_number("gravity", "g[1]", gy)
-        self.g = np.array([gx, gy])
+            raise ValueError(f"gravity: g must be a 2-vector (gx, gy) or a 3-vector "
+                             f"(gx, gy, gz) in m s-2, got {g!r}") from None
+        if len(comps) not in (2, 3):
+            raise ValueError(f"gravity: g must be a 2-vector (gx, gy) or a 3-vector "
+                             f"(gx, gy, gz) in m s-2, got {g!r}")
+        for k, c in enumerate(comps):
+            check_number("gravity", f"g[{k}]", c)
+        self.g = np.array(comps)
+
+    @hookimpl
+    def sph_validate(self, scene):
+        if self.default:
+            self.g = np.array([0.0, -9.81, 0.0][: scene.dim])
+        if self.g.shape[0] != scene.dim:
+            raise ValueError(f"gravity: g = {tuple(self.g.tolist())} has {self.g.shape[0]} "
+                             f"components in a {scene.dim}D scene; give {scene.dim}")
 
     def params(self):
         return {"g": self.g.tolist(), "units": "m s-2"}
@@ -52,7 +68,7 @@ class Gravity(Plugin):
 
     @hookimpl
     def sph_dt_limit(self):
-        gn = float(np.hypot(*self.g))
+        gn = float(np.hypot(*self.g)) if self.g.shape[0] == 2 else float(np.sqrt(self.g @ self.g))
         if gn == 0.0:
             return None
         return 0.25 * math.sqrt(self._h / gn), "gravity (0.25 sqrt(h/|g|))"

@@ -1,26 +1,29 @@
-"""``periodic``: wrap one or both axes of the domain."""
+"""``periodic``: wrap any subset of the domain's axes (x, y; z in 3D)."""
 
 from __future__ import annotations
 
+from sphframe.geometry import AXES, sides_for
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 
 
 class Periodic(Plugin):
-    """Periodic axes, e.g. ``Periodic("x")`` or ``Periodic("x", "y")``.
+    """Periodic axes, e.g. ``Periodic("x")``, ``Periodic("x", "y")`` or, in 3D,
+    ``Periodic("x", "y", "z")``.
 
     Claims both sides of each axis; a periodic axis must span at least ten particles
     (three kernel supports).
     """
 
     name = "periodic"
+    dimensions = (2, 3)
 
     def __init__(self, *axes: str):
         if not axes:
-            raise ValueError("periodic: name at least one axis, 'x' or 'y'")
-        bad = [a for a in axes if a not in ("x", "y")]
+            raise ValueError("periodic: name at least one axis, 'x', 'y' or 'z'")
+        bad = [a for a in axes if a not in AXES]
         if bad:
-            raise ValueError(f"periodic: axes must be 'x' or 'y', got {bad}")
+            raise ValueError(f"periodic: axes must be 'x', 'y' or 'z' (3D), got {bad}")
         if len(set(axes)) != len(axes):
             raise ValueError(f"periodic: axis given twice in {axes}")
         self.axes = tuple(sorted(axes))
@@ -30,16 +33,20 @@ class Periodic(Plugin):
 
     @hookimpl
     def sph_sides(self, scene):
+        sides = sides_for(3)
         out = {}
-        if "x" in self.axes:
-            out.update(left="periodic", right="periodic")
-        if "y" in self.axes:
-            out.update(bottom="periodic", top="periodic")
+        for k, a in enumerate(AXES[: scene.dim]):
+            if a in self.axes:
+                out.update({sides[2 * k]: "periodic", sides[2 * k + 1]: "periodic"})
         return out
 
     @hookimpl
     def sph_validate(self, scene):
-        for k, a in enumerate("xy"):
+        for a in self.axes:
+            if AXES.index(a) >= scene.dim:
+                raise ValueError(f"periodic: axis '{a}' needs a 3D domain; this scene is "
+                                 f"{scene.dim}D (axes {list(AXES[: scene.dim])})")
+        for k, a in enumerate(AXES[: scene.dim]):
             if a in self.axes:
                 n = scene.counts[k]
                 if n < 10:
@@ -48,6 +55,6 @@ class Periodic(Plugin):
 
     @hookimpl
     def sph_space(self, scene):
-        d = scene.domain
-        return {"period": (d.width if "x" in self.axes else 0.0,
-                           d.height if "y" in self.axes else 0.0)}
+        size = scene.domain.size
+        return {"period": tuple(float(size[k]) if a in self.axes else 0.0
+                                for k, a in enumerate(AXES[: scene.dim]))}

@@ -26,49 +26,73 @@ from sphframe.scene import check_flag, check_number
 
 
 @nb.njit(cache=True, inline="always")
-def _add_capped(dr, i, sx, sy, cap):
-    """``dr_i += (sx, sy)``, shortened to length ``cap`` if longer."""
-    m = np.sqrt(sx * sx + sy * sy)
+def _add_capped(dr, i, sx, sy, sz, cap):
+    """``dr_i += (sx, sy[, sz])``, shortened to length ``cap`` if longer (``sz`` is
+    used in 3D only, where ``dr`` has three columns)."""
+    three = dr.shape[1] == 3
+    m2 = sx * sx + sy * sy
+    if three:
+        m2 += sz * sz
+    m = np.sqrt(m2)
     if m > cap:
         sx *= cap / m
         sy *= cap / m
+        sz *= cap / m
     dr[i, 0] += sx
     dr[i, 1] += sy
+    if three:
+        dr[i, 2] += sz
 
 
 @nb.njit(parallel=True, cache=True)
-def shift_kernel(offsets, j, rx, ry, coef, cap, dr):
+def shift_kernel(offsets, j, rx, ry, rz, coef, cap, dr):
+    """Xu's displacement; ``rz``: the z separations (length 0 in 2D)."""
     n = offsets.shape[0] - 1
+    three = rz.shape[0] > 0
     for i in nb.prange(n):
         sx = 0.0
         sy = 0.0
+        sz = 0.0
         rsum = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             r2 = rx[k] * rx[k] + ry[k] * ry[k]
+            if three:
+                r2 += rz[k] * rz[k]
             r = np.sqrt(r2)
             inv3 = 1.0 / (r2 * r)
             sx += rx[k] * inv3
             sy += ry[k] * inv3
+            if three:
+                sz += rz[k] * inv3
             rsum += r
         cnt = offsets[i + 1] - offsets[i]
         r0 = rsum / cnt if cnt > 0 else 0.0
         sx *= coef * r0 * r0
         sy *= coef * r0 * r0
-        _add_capped(dr, i, sx, sy, cap)
+        sz *= coef * r0 * r0
+        _add_capped(dr, i, sx, sy, sz, cap)
 
 
 @nb.njit(parallel=True, cache=True)
-def fickian_kernel(offsets, j, rx, ry, f, vol, v, coef, cap, dr):
+def fickian_kernel(offsets, j, rx, ry, rz, f, vol, v, coef, cap, dr):
+    """Lind's displacement; ``rz``: the z separations (length 0 in 2D)."""
     n = offsets.shape[0] - 1
+    three = rz.shape[0] > 0
     for i in nb.prange(n):
         gx = 0.0
         gy = 0.0
+        gz = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             c = vol[j[k]] * f[k]
             gx += c * rx[k]
             gy += c * ry[k]
-        s = -coef * np.sqrt(v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1])
-        _add_capped(dr, i, s * gx, s * gy, cap)
+            if three:
+                gz += c * rz[k]
+        v2 = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1]
+        if three:
+            v2 += v[i, 2] * v[i, 2]
+        s = -coef * np.sqrt(v2)
+        _add_capped(dr, i, s * gx, s * gy, s * gz, cap)
 
 
 class Shifting(Plugin):
@@ -80,6 +104,7 @@ class Shifting(Plugin):
     """
 
     name = "shifting"
+    dimensions = (2, 3)
 
     def __init__(self, kind="xu", alpha=0.05, A=2.0, max_fraction=0.2, correct_velocity=False):
         self.correct_velocity = check_flag("shifting", "correct_velocity", correct_velocity)
@@ -106,8 +131,8 @@ class Shifting(Plugin):
             nf = state.n_fluid
             # carry the velocity to the shifted position: v += (grad v) . dr
             if self._grad_v is None:
-                self._grad_v = np.empty((nf, 2, 2))
-                self._dv = np.empty((nf, 2))
+                self._grad_v = np.empty((nf, state.dim, state.dim))
+                self._dv = np.empty((nf, state.dim))
             op.gradient(state, nbrs, state.v, self._grad_v, over="all")
             np.einsum("iml,il->im", self._grad_v, dr, out=self._dv)
             state.v[:nf] += self._dv
@@ -116,7 +141,8 @@ class Shifting(Plugin):
         nf = state.n_fluid
         cap = self.max_fraction * state.dx
         if self.kind == "fickian":
-            fickian_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state.v,
+            fickian_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+                           state.v,
                            self.A * state.h * dt, cap, dr)
             return
         v = state.v[:nf]
@@ -124,4 +150,4 @@ class Shifting(Plugin):
         if vmax == 0.0:
             return
         coef = self.alpha * vmax * dt
-        shift_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, coef, cap, dr)
+        shift_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, coef, cap, dr)

@@ -41,6 +41,7 @@ class Viscosity(Plugin):
     """
 
     name = "viscosity"
+    dimensions = (2, 3)
 
     def __init__(self, full_stress=True):
         self.full_stress = check_flag("viscosity", "full_stress", full_stress)
@@ -113,7 +114,8 @@ class Viscosity(Plugin):
         vm *= 0.5
         p = self._power
         np.multiply(self._acc[:, 0], vm[:, 0], out=p)
-        p += self._acc[:, 1] * vm[:, 1]
+        for k in range(1, state.dim):
+            p += self._acc[:, k] * vm[:, k]
         p *= state.rho[:nf] * state.vol[:nf]
         state["viscous_loss"][:nf] -= state.dt * p
 

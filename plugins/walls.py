@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphframe.boundary import Dirichlet, Slip
-from sphframe.geometry import SIDE_AXIS, SIDES, wall_layers, wall_particles
+from sphframe.geometry import SIDE_AXIS, SIDES, sides_for, wall_layers, wall_particles
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 
@@ -24,18 +24,25 @@ KINDS = {"no-slip": 0, "free-slip": 1}
 
 
 class Walls(Plugin):
-    """Solid walls. ``Walls()`` puts no-slip walls on all four sides.
+    """Solid walls. ``Walls()`` puts no-slip walls on every side of the domain (four in
+    2D, six in 3D).
 
-    Parameters: ``left``, ``right``, ``bottom``, ``top`` each ``"no-slip"``, ``"free-slip"``
-    or None (no wall there: another boundary must claim the side); ``velocity`` maps a side
-    to its tangential wall velocity ``(u, v)`` in m s-1.
+    Parameters: ``left``, ``right`` (x), ``bottom``, ``top`` (y), ``back``, ``front`` (z,
+    3D only) each ``"no-slip"``, ``"free-slip"`` or None (no wall there: another boundary
+    must claim the side); ``velocity`` maps a side to its tangential wall velocity
+    (``(u, v)`` in 2D, ``(u, v, w)`` in 3D) in m s-1.
     """
 
     name = "walls"
+    dimensions = (2, 3)
 
-    def __init__(self, left=None, right=None, bottom=None, top=None, velocity=None):
-        given = {"left": left, "right": right, "bottom": bottom, "top": top}
-        if all(v is None for v in given.values()):
+    def __init__(self, left=None, right=None, bottom=None, top=None, velocity=None, *,
+                 back=None, front=None):
+        given = {"left": left, "right": right, "bottom": bottom, "top": top, "back": back,
+                 "front": front}
+        #: no side named: walls on every side of whatever domain the scene has
+        self.everywhere = all(v is None for v in given.values())
+        if self.everywhere:
             given = {s: "no-slip" for s in SIDES}
         for side, kind in given.items():
             if kind is not None and kind not in KINDS:
@@ -52,10 +59,13 @@ class Walls(Plugin):
                                  f"walls are on {sorted(self.kinds)}")
             try:
                 u = np.array([float(c) for c in vel])
-                assert u.shape == (2,) and np.all(np.isfinite(u))
+                assert u.shape in ((2,), (3,)) and np.all(np.isfinite(u))
             except (TypeError, ValueError, AssertionError):
-                raise ValueError(f"walls: velocity['{side}'] must be a finite 2-vector, "
-                                 f"got {vel!r}") from None
+                raise ValueError(f"walls: velocity['{side}'] must be a finite 2-vector (2D) "
+                                 f"or 3-vector (3D), got {vel!r}") from None
+            if u.shape[0] == 2 and SIDE_AXIS[side][0] == 2:
+                raise ValueError(f"walls: velocity['{side}'] must be a 3-vector: '{side}' "
+                                 f"is a side of a 3D domain; got {vel!r}")
             axis, _ = SIDE_AXIS[side]
             if u[axis] != 0.0:
                 raise ValueError(f"walls: velocity['{side}'] = {tuple(u.tolist())} has a component "
@@ -64,24 +74,47 @@ class Walls(Plugin):
             self.velocity[side] = u
 
     def params(self):
-        return {"sides": self.kinds,
+        kinds = self.kinds
+        if self.everywhere:
+            dim = getattr(self, "_dim", 2)
+            kinds = {s: k for s, k in kinds.items() if s in sides_for(dim)}
+        return {"sides": kinds,
                 "velocity": {s: v.tolist() for s, v in self.velocity.items()}}
+
+    def _kinds(self, scene):
+        """The wall sides in ``scene`` (every side of its domain for ``Walls()``)."""
+        if self.everywhere:
+            return {s: k for s, k in self.kinds.items() if s in scene.sides}
+        return self.kinds
+
+    @hookimpl
+    def sph_validate(self, scene):
+        self._dim = scene.dim
+        for s in self._kinds(scene):
+            if s not in scene.sides:
+                raise ValueError(f"walls: side '{s}' exists in 3D only; this scene's domain "
+                                 f"is {scene.dim}D with sides {list(scene.sides)}")
+        for s, u in self.velocity.items():
+            if u.shape[0] != scene.dim:
+                raise ValueError(f"walls: velocity['{s}'] has {u.shape[0]} components in a "
+                                 f"{scene.dim}D scene; give {scene.dim}")
 
     @hookimpl
     def sph_sides(self, scene):
-        return dict.fromkeys(self.kinds, "wall")
+        return dict.fromkeys(self._kinds(scene), "wall")
 
     @hookimpl
     def sph_boundary_conditions(self, scene):
         cond = {"no-slip": Dirichlet, "free-slip": Slip}
-        return {"v": {s: cond[k](tuple(self.velocity.get(s, (0.0, 0.0))))
-                      for s, k in self.kinds.items()}}
+        rest = (0.0,) * scene.dim
+        return {"v": {s: cond[k](tuple(self.velocity.get(s, rest)))
+                      for s, k in self._kinds(scene).items()}}
 
     @hookimpl
     def sph_boundary_particles(self, scene, dx, h):
         layers = wall_layers(h, dx)
-        x, side_index = wall_particles(scene.domain, dx, layers, set(self.kinds))
-        v = np.zeros((x.shape[0], 2))
+        x, side_index = wall_particles(scene.domain, dx, layers, set(self._kinds(scene)))
+        v = np.zeros((x.shape[0], scene.dim))
         for k, side in enumerate(SIDES):
             if side in self.velocity:
                 v[side_index == k] = self.velocity[side]

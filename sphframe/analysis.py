@@ -142,7 +142,7 @@ def grid_values(x, values, dx, spacing, h=None, bounds=None, edge=0.5):
     nc = np.maximum(np.floor(ext / (SUPPORT * h)).astype(np.int64), 1)
     inv = nc / ext
     cell = np.empty(x.shape[0], dtype=np.int64)
-    _cell_of(x, clo, inv, int(nc[0]), int(nc[1]), cell)
+    _cell_of(x, clo, inv, int(nc[0]), int(nc[1]), 1, cell)
     start = np.empty(int(nc[0] * nc[1]) + 1, dtype=np.int64)
     order = np.empty(x.shape[0], dtype=np.int64)
     _counting_sort(cell, int(nc[0] * nc[1]), start, order)

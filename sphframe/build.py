@@ -40,17 +40,21 @@ class _Core:
 
     @hookimpl(trylast=True)
     def sph_space(self, scene):
-        return {"period": (0.0, 0.0)}
+        return {"period": (0.0,) * scene.dim}
 
 
-def lattice_volume(dx: float, h: float) -> float:
-    """``1/psi`` on a full square lattice of spacing ``dx``: the volume of wall particles."""
+def lattice_volume(dx: float, h: float, dim: int = 2) -> float:
+    """``1/psi`` on a full square (2D) or cubic (3D) lattice of spacing ``dx``: the volume
+    of wall particles."""
     m = int(math.ceil(SUPPORT * h / dx)) + 1
-    ix, iy = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
-    r = np.hypot(ix, iy).ravel() * dx
+    grids = np.meshgrid(*([np.arange(-m, m + 1)] * dim))
+    if dim == 2:
+        r = np.hypot(*grids).ravel() * dx
+    else:
+        r = np.sqrt(sum(g.astype(float) ** 2 for g in grids)).ravel() * dx
     r = r[r > 0]
-    w, _ = kernel_values(r, h)
-    return 1.0 / (w0(h) + w.sum())
+    w, _ = kernel_values(r, h, dim)
+    return 1.0 / (w0(h, dim) + w.sum())
 
 
 def check_threads(threads):
@@ -86,7 +90,7 @@ class Model:
         self.nbrs = nbrs
         #: number density of a full lattice (the value volume relaxation restores)
         self.psi0 = psi0
-        self.w0 = w0(state.h)
+        self.w0 = w0(state.h, state.dim)
         self.psi = np.zeros(state.n_fluid)
         self.multi_density = len({f.rho for f in scene.fluids}) > 1
         self.threads_requested = threads_requested
@@ -170,7 +174,7 @@ class Model:
             st.vol[:nf] = 1.0 / self.psi
         q = self._correction
         if q is not None:
-            correction(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, nf, *q)
+            correction(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, nf, *q)
         t2 = time.perf_counter()
         self.timers["neighbours"] += t1 - t0
         self.timers["geometry"] += t2 - t1
@@ -215,8 +219,8 @@ def _check_requires(scene, st, scheme):
 def _own_sides(scene, xb):
     """The side each boundary particle lies deepest behind (ties in SIDES order)."""
     lo, hi = scene.domain.lo, scene.domain.hi
-    depth = np.full((xb.shape[0], len(SIDES)), -np.inf)
-    for k, s in enumerate(SIDES):
+    depth = np.full((xb.shape[0], len(scene.sides)), -np.inf)
+    for k, s in enumerate(scene.sides):
         if scene.side_kinds.get(s) != "wall":
             continue
         axis, sign = SIDE_AXIS[s]
@@ -230,7 +234,7 @@ def _wall_geometry(st, own_side, scene):
     nf = st.n_fluid
     lo, hi = scene.domain.lo, scene.domain.hi
     normal, offset = st["wall_normal"], st["wall_offset"]
-    for k, s in enumerate(SIDES):
+    for k, s in enumerate(scene.sides):
         sel = np.flatnonzero(own_side == k) + nf
         if sel.size == 0:
             continue
@@ -277,15 +281,20 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     pm = registry.build_manager(scene.plugins, core=_Core())
     hook = pm.hook
     dx, h = scene.dx, scene.h
+    dim = scene.dim
     period = np.asarray(hook.sph_space(scene=scene)["period"], dtype=float)
+    if period.shape != (dim,):
+        raise ValueError(f"sph_space: the period must have one entry per axis ({dim}), got "
+                         f"{period.tolist()}")
 
     xf = lattice(scene.domain, dx)
     phase = _phases(scene, xf)
     blocks = [b for b in hook.sph_boundary_particles(scene=scene, dx=dx, h=h) if b]
-    xb = np.concatenate([b["x"] for b in blocks]) if blocks else np.zeros((0, 2))
-    vb = np.concatenate([b["v"] for b in blocks]) if blocks else np.zeros((0, 2))
+    xb = np.concatenate([b["x"] for b in blocks]) if blocks else np.zeros((0, dim))
+    vb = np.concatenate([b["v"] for b in blocks]) if blocks else np.zeros((0, dim))
 
-    st = ParticleState(n_fluid=xf.shape[0], n_boundary=xb.shape[0], dx=dx, h=h)
+    st = ParticleState(n_fluid=xf.shape[0], n_boundary=xb.shape[0], dx=dx, h=h,
+                       space_dim=dim)
     for spec in CORE_FIELDS:
         st.allocate(spec)
     for spec in fields:
@@ -321,17 +330,17 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     st.rho[nf:] = rho.max()
     if scene.initial_velocity is not None:
         v0 = np.asarray(scene.initial_velocity(xf.copy()), dtype=float)
-        if v0.shape != (nf, 2) or not np.all(np.isfinite(v0)):
+        if v0.shape != (nf, dim) or not np.all(np.isfinite(v0)):
             raise ValueError(f"Scene: initial_velocity must return finite values of shape "
-                             f"({nf}, 2), got {v0.shape}")
+                             f"({nf}, {dim}), got {v0.shape}")
         st.v[:nf] = v0
-    v_lattice = lattice_volume(dx, h)
+    v_lattice = lattice_volume(dx, h, dim)
     st.vol[nf:] = v_lattice
 
     margin = (wall_layers(h, dx) + 2) * dx
     lo = scene.domain.lo.copy()
     hi = scene.domain.hi.copy()
-    for k in range(2):
+    for k in range(dim):
         if period[k] == 0.0:
             lo[k] -= margin
             hi[k] += margin

@@ -1,4 +1,14 @@
-"""Shapes for domains and fluid regions, the particle lattice, and wall layers."""
+"""Shapes for domains and fluid regions, the particle lattice, and wall layers.
+
+The space dimension is that of the domain: ``Box(width, height)`` is a rectangle (2D),
+``Box(width, height, depth)`` (or ``Box((lx, ly, lz))``) a cuboid (3D). Regions are
+shapes of the same dimension: ``Circle``/``Ellipse`` in 2D, ``Sphere``/``Ellipsoid``/
+``Cylinder`` in 3D, a ``Box`` in either, combined with ``~ | &``.
+
+The sides of the domain are ``left``/``right`` (x-, x+), ``bottom``/``top`` (y-, y+) and,
+in 3D, ``back``/``front`` (z-, z+: with x to the right and y up, z points out of the
+page, towards the viewer).
+"""
 
 from __future__ import annotations
 
@@ -7,13 +17,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SIDES = ("left", "right", "bottom", "top")
+#: every side a domain can have, in a fixed order (a side's index in it is stored with
+#: the boundary particles); a 2D domain has the first four (:func:`sides_for`)
+SIDES = ("left", "right", "bottom", "top", "back", "front")
 #: side name -> (axis, +1 for the high end / -1 for the low end)
-SIDE_AXIS = {"left": (0, -1), "right": (0, 1), "bottom": (1, -1), "top": (1, 1)}
+SIDE_AXIS = {"left": (0, -1), "right": (0, 1), "bottom": (1, -1), "top": (1, 1),
+             "back": (2, -1), "front": (2, 1)}
+AXES = "xyz"
+
+
+def sides_for(dim: int) -> tuple[str, ...]:
+    """The sides of a ``dim``-dimensional domain (four in 2D, six in 3D)."""
+    return SIDES[: 2 * dim]
 
 
 class Shape:
-    """A region of the plane; combine with ``~a`` (complement), ``a | b`` and ``a & b``."""
+    """A region of space; combine with ``~a`` (complement), ``a | b`` and ``a & b``.
+
+    ``dim`` is the dimension the shape lives in (None for combinations that do not fix
+    it themselves)."""
+
+    dim: int | None = None
 
     def contains(self, x: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -32,19 +56,67 @@ class Shape:
         return _Intersection(self, other)
 
 
+def _vector(owner, name, value, dim=None):
+    try:
+        v = np.array([float(c) for c in value])
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}: {name} must be a sequence of numbers, got {value!r}") \
+            from None
+    if v.ndim != 1 or v.shape[0] not in (2, 3) or (dim is not None and v.shape[0] != dim) \
+            or not np.all(np.isfinite(v)):
+        want = f"{dim} finite numbers" if dim else "2 or 3 finite numbers"
+        raise ValueError(f"{owner}: {name} must be {want}, got {value!r}")
+    return tuple(v.tolist())
+
+
+def _positive(owner, name, v):
+    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        raise ValueError(f"{owner} {name} must be a positive finite number, got {v!r}")
+
+
 @dataclass(frozen=True)
 class Box(Shape):
-    """Axis-aligned rectangle ``width x height`` with its lower-left corner at ``origin``."""
+    """Axis-aligned box with its lower corner at ``origin``: ``Box(width, height)`` (2D),
+    ``Box(width, height, depth)`` (3D), or ``Box((lx, ly[, lz]))``; ``origin`` defaults to
+    zero and must have the box's dimension."""
 
     width: float
-    height: float
-    origin: tuple = (0.0, 0.0)
+    height: float | None = None
+    depth: float | None = None
+    origin: tuple | None = None
 
     def __post_init__(self):
-        for name in ("width", "height"):
+        w = self.width
+        if isinstance(w, (tuple, list, np.ndarray)):
+            if self.height is not None or self.depth is not None:
+                raise ValueError(f"Box: give the sizes as a tuple or as numbers, not both; "
+                                 f"got {w!r} and {self.height!r}, {self.depth!r}")
+            size = list(w)
+            if len(size) not in (2, 3):
+                raise ValueError(f"Box: the size tuple must have 2 or 3 entries, got {w!r}")
+            object.__setattr__(self, "width", size[0])
+            object.__setattr__(self, "height", size[1])
+            object.__setattr__(self, "depth", size[2] if len(size) == 3 else None)
+        if self.height is None:
+            raise ValueError("Box: give at least width and height (and depth in 3D)")
+        for name in ("width", "height", "depth"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"Box {name} must be a positive finite number, got {v!r}")
+            if name == "depth" and v is None:
+                continue
+            _positive("Box", name, v)
+        dim = 2 if self.depth is None else 3
+        origin = (0.0,) * dim if self.origin is None else _vector("Box", "origin",
+                                                                   self.origin, dim)
+        object.__setattr__(self, "origin", origin)
+
+    @property
+    def dim(self) -> int:
+        return 2 if self.depth is None else 3
+
+    @property
+    def size(self) -> np.ndarray:
+        s = [self.width, self.height] + ([self.depth] if self.depth is not None else [])
+        return np.array(s, dtype=float)
 
     @property
     def lo(self) -> np.ndarray:
@@ -52,7 +124,7 @@ class Box(Shape):
 
     @property
     def hi(self) -> np.ndarray:
-        return self.lo + np.array([self.width, self.height], dtype=float)
+        return self.lo + self.size
 
     def contains(self, x):
         return np.all((x >= self.lo) & (x <= self.hi), axis=1)
@@ -63,10 +135,11 @@ class Box(Shape):
 
 @dataclass(frozen=True)
 class Circle(Shape):
-    """Disc of ``radius`` around ``center``."""
+    """Disc of ``radius`` around ``center`` (2D)."""
 
     center: tuple
     radius: float
+    dim = 2
 
     def __post_init__(self):
         if not (self.radius > 0 and math.isfinite(self.radius)):
@@ -83,12 +156,13 @@ class Circle(Shape):
 
 @dataclass(frozen=True)
 class Ellipse(Shape):
-    """Ellipse with semi-axes ``a`` (along ``angle``) and ``b``; ``angle`` in radians."""
+    """Ellipse with semi-axes ``a`` (along ``angle``) and ``b``; ``angle`` in radians (2D)."""
 
     center: tuple
     a: float
     b: float
     angle: float = 0.0
+    dim = 2
 
     def __post_init__(self):
         if not (self.a > 0 and self.b > 0):
@@ -109,8 +183,105 @@ class Ellipse(Shape):
 
 
 @dataclass(frozen=True)
+class Sphere(Shape):
+    """Ball of ``radius`` around ``center`` (3D)."""
+
+    center: tuple
+    radius: float
+    dim = 3
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _vector("Sphere", "center", self.center, 3))
+        _positive("Sphere", "radius", self.radius)
+
+    def contains(self, x):
+        c = np.asarray(self.center, dtype=float)
+        return np.sum((x - c) ** 2, axis=1) <= self.radius**2
+
+    def bounds(self):
+        c = np.asarray(self.center, dtype=float)
+        return c - self.radius, c + self.radius
+
+
+@dataclass(frozen=True)
+class Ellipsoid(Shape):
+    """Axis-aligned ellipsoid with semi-axes ``(a, b, c)`` along x, y, z (3D)."""
+
+    center: tuple
+    axes: tuple
+
+    dim = 3
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _vector("Ellipsoid", "center", self.center, 3))
+        ax = _vector("Ellipsoid", "axes", self.axes, 3)
+        for name, v in zip("abc", ax):
+            _positive("Ellipsoid", f"semi-axis {name}", v)
+        object.__setattr__(self, "axes", ax)
+
+    def contains(self, x):
+        c = np.asarray(self.center, dtype=float)
+        return np.sum(((x - c) / np.asarray(self.axes)) ** 2, axis=1) <= 1.0
+
+    def bounds(self):
+        c = np.asarray(self.center, dtype=float)
+        return c - np.asarray(self.axes), c + np.asarray(self.axes)
+
+
+@dataclass(frozen=True)
+class Cylinder(Shape):
+    """Circular cylinder of ``radius`` around the line through ``center`` along ``axis``
+    (``"x"``, ``"y"`` or ``"z"``), of ``length`` centred on ``center`` (None: unbounded
+    along its axis) (3D)."""
+
+    center: tuple
+    radius: float
+    axis: str = "z"
+    length: float | None = None
+
+    dim = 3
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", _vector("Cylinder", "center", self.center, 3))
+        _positive("Cylinder", "radius", self.radius)
+        if self.axis not in ("x", "y", "z"):
+            raise ValueError(f"Cylinder: axis must be 'x', 'y' or 'z', got {self.axis!r}")
+        if self.length is not None:
+            _positive("Cylinder", "length", self.length)
+
+    def contains(self, x):
+        k = AXES.index(self.axis)
+        d = x - np.asarray(self.center, dtype=float)
+        r2 = np.sum(d**2, axis=1) - d[:, k] ** 2
+        inside = r2 <= self.radius**2
+        if self.length is not None:
+            inside &= np.abs(d[:, k]) <= 0.5 * self.length
+        return inside
+
+    def bounds(self):
+        if self.length is None:
+            return None
+        k = AXES.index(self.axis)
+        c = np.asarray(self.center, dtype=float)
+        half = np.full(3, float(self.radius))
+        half[k] = 0.5 * self.length
+        return c - half, c + half
+
+
+def _common_dim(*shapes):
+    dims = {s.dim for s in shapes if s.dim is not None}
+    if len(dims) > 1:
+        raise ValueError(f"shapes of different dimensions combined: {shapes}")
+    return dims.pop() if dims else None
+
+
+@dataclass(frozen=True)
 class _Not(Shape):
     inner: Shape
+
+    @property
+    def dim(self):
+        return self.inner.dim
 
     def contains(self, x):
         return ~self.inner.contains(x)
@@ -120,6 +291,13 @@ class _Not(Shape):
 class _Union(Shape):
     a: Shape
     b: Shape
+
+    def __post_init__(self):
+        _common_dim(self.a, self.b)
+
+    @property
+    def dim(self):
+        return _common_dim(self.a, self.b)
 
     def contains(self, x):
         return self.a.contains(x) | self.b.contains(x)
@@ -136,6 +314,13 @@ class _Intersection(Shape):
     a: Shape
     b: Shape
 
+    def __post_init__(self):
+        _common_dim(self.a, self.b)
+
+    @property
+    def dim(self):
+        return _common_dim(self.a, self.b)
+
     def contains(self, x):
         return self.a.contains(x) & self.b.contains(x)
 
@@ -146,26 +331,33 @@ class _Intersection(Shape):
         return np.maximum(ba[0], bb[0]), np.minimum(ba[1], bb[1])
 
 
-def lattice_counts(domain: Box, dx: float) -> tuple[int, int]:
-    """Particles along x and y; the domain must hold a whole number of ``dx``."""
+def lattice_counts(domain: Box, dx: float) -> tuple[int, ...]:
+    """Particles along each axis; the domain must hold a whole number of ``dx``."""
     counts = []
-    for axis, length in (("x", domain.width), ("y", domain.height)):
+    for axis, length in zip(AXES, domain.size):
+        length = float(length)
         n = int(round(length / dx))
         if abs(n * dx - length) > 1e-6 * length:
             raise ValueError(
                 f"dx = {dx:.6g} does not divide the domain's {axis}-length {length:.6g}: "
                 f"choose dx = {length / max(n, 1):.6g} (n = {max(n, 1)})")
         counts.append(n)
-    return counts[0], counts[1]
+    return tuple(counts)
+
+
+def _grid(ranges):
+    """Integer lattice indices (m, dim) over the half-open ``ranges``, x fastest."""
+    axes = [np.arange(a, b) for a, b in ranges]
+    mesh = np.meshgrid(*axes[::-1], indexing="ij")
+    return np.column_stack([m.ravel() for m in mesh[::-1]])
 
 
 def lattice(domain: Box, dx: float) -> np.ndarray:
-    """Cell-centred square lattice filling ``domain``: points at ``origin + (i + 1/2) dx``."""
-    nx, ny = lattice_counts(domain, dx)
-    ix, iy = np.meshgrid(np.arange(nx), np.arange(ny), indexing="xy")
-    x = domain.lo[0] + (ix.ravel() + 0.5) * dx
-    y = domain.lo[1] + (iy.ravel() + 0.5) * dx
-    return np.column_stack([x, y])
+    """Cell-centred cubic lattice filling ``domain``: points at ``origin + (i + 1/2) dx``
+    (x varies fastest, then y, then z)."""
+    counts = lattice_counts(domain, dx)
+    idx = _grid([(0, n) for n in counts])
+    return domain.lo + (idx + 0.5) * dx
 
 
 def wall_layers(h: float, dx: float) -> int:
@@ -174,30 +366,32 @@ def wall_layers(h: float, dx: float) -> int:
 
 
 def wall_particles(domain: Box, dx: float, n_layers: int, wall_sides: set[str]):
-    """Dummy particles beyond each side in ``wall_sides`` (corners where two walls meet).
+    """Dummy particles beyond each side in ``wall_sides`` (edges and corners where walls
+    meet).
 
-    Returns positions (m, 2) and for each particle the side it belongs to (its deepest one).
+    Returns positions (m, dim) and for each particle the index in :data:`SIDES` of the
+    side it lies deepest behind (ties in :data:`SIDES` order).
     """
-    nx, ny = lattice_counts(domain, dx)
-    lo = domain.lo
-    has = {s: (s in wall_sides) for s in SIDES}
-    ix_lo = -n_layers if has["left"] else 0
-    ix_hi = nx + n_layers if has["right"] else nx
-    iy_lo = -n_layers if has["bottom"] else 0
-    iy_hi = ny + n_layers if has["top"] else ny
-    ix, iy = np.meshgrid(np.arange(ix_lo, ix_hi), np.arange(iy_lo, iy_hi), indexing="xy")
-    ix, iy = ix.ravel(), iy.ravel()
-    outside = (ix < 0) | (ix >= nx) | (iy < 0) | (iy >= ny)
-    ix, iy = ix[outside], iy[outside]
-    depth = np.column_stack([
-        -ix,                # left: layers below 0
-        ix - (nx - 1),      # right
-        -iy,                # bottom
-        iy - (ny - 1),      # top
-    ]).astype(float)
-    for k, s in enumerate(SIDES):
+    counts = lattice_counts(domain, dx)
+    dim = len(counts)
+    sides = sides_for(dim)
+    has = {s: (s in wall_sides) for s in sides}
+    ranges = []
+    for k, n in enumerate(counts):
+        lo_s, hi_s = sides[2 * k], sides[2 * k + 1]
+        ranges.append((-n_layers if has[lo_s] else 0, n + n_layers if has[hi_s] else n))
+    idx = _grid(ranges)
+    outside = np.zeros(idx.shape[0], dtype=bool)
+    for k, n in enumerate(counts):
+        outside |= (idx[:, k] < 0) | (idx[:, k] >= n)
+    idx = idx[outside]
+    depth = np.empty((idx.shape[0], len(sides)))
+    for k, n in enumerate(counts):
+        depth[:, 2 * k] = -idx[:, k]                # low side: layers below 0
+        depth[:, 2 * k + 1] = idx[:, k] - (n - 1)   # high side
+    for k, s in enumerate(sides):
         if not has[s]:
             depth[:, k] = -np.inf
     side_index = np.argmax(depth, axis=1)
-    x = np.column_stack([lo[0] + (ix + 0.5) * dx, lo[1] + (iy + 0.5) * dx])
+    x = domain.lo + (idx + 0.5) * dx
     return x, side_index

@@ -170,7 +170,8 @@ def _define_records(ds, sim, fields, n):
     """Dimensions and the per-record variables (time, step, dt, particle fields)."""
     ds.createDimension("time", None)
     ds.createDimension("particle", n)
-    ds.createDimension("spatial", 2)
+    dim = sim.state.dim
+    ds.createDimension("spatial", dim)
     # every variable carries an HDF5 Fletcher-32 checksum, so damaged bytes are an
     # error on reading instead of silently wrong numbers (see open_history)
     t = ds.createVariable("time", "f8", ("time",), fletcher32=True)
@@ -185,10 +186,10 @@ def _define_records(ds, sim, fields, n):
     specs = sim.state.specs
     for name in fields:
         spec = specs[name]
-        dims = ("time", "particle") + (("spatial",) if spec.shape == (2,) else ())
+        dims = ("time", "particle") + (("spatial",) if spec.shape == (dim,) else ())
         var = ds.createVariable(spec.stored_as, spec.dtype, dims, zlib=False,
                                 fletcher32=True,
-                                chunksizes=(1, n) + ((2,) if len(dims) == 3 else ()))
+                                chunksizes=(1, n) + ((dim,) if len(dims) == 3 else ()))
         var.units = spec.units
         var.long_name = spec.long_name or name
         var.coordinates = "phase"
@@ -279,8 +280,8 @@ class HistoryWriter:
         p[:] = np.arange(st.n_fluid)
         sp = ds.createVariable("spatial", str, ("spatial",))
         sp.long_name = "cartesian component"
-        sp[0] = "x"
-        sp[1] = "y"
+        for k in range(st.dim):
+            sp[k] = "xyz"[k]
         _define_phase(ds, sim)
         wx = ds.createVariable("wall_position", "f8", ("wall_particle", "spatial"),
                                fletcher32=True)

@@ -6,6 +6,10 @@ separation ``r_ij = x_i - x_j`` (minimum image on periodic axes), the kernel val
 and ``F_ij = (dW/dr)/r``, so that every operator reads the pair once without recomputing
 the square root. Self pairs are not stored: ``W(0)`` is added where a sum needs it.
 
+The dimension is that of the positions (``x`` (n, 2) or (n, 3)); the same kernels serve
+both: a 2D search scans one layer of cells in z and stores no ``rz`` (``rz`` has length
+0; every pair kernel tests that once, outside its loops).
+
 Periodicity is a value (``Space.period``; zero on an open axis), never a branch in the
 physics kernels. A list that would exceed its capacity is regrown, never truncated.
 
@@ -30,7 +34,10 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .kernel import SUPPORT, w_and_f
+from .kernel import SUPPORT, normalisation, w_and_f_scaled
+
+#: the per-pair z separation in 2D (a length-0 array: the kernels test its length)
+NO_Z = np.empty(0)
 
 
 @dataclass
@@ -53,7 +60,7 @@ class Space:
 
 @nb.njit(cache=True)
 def _wrap(x, lo, period):
-    for k in range(2):
+    for k in range(x.shape[1]):
         p = period[k]
         if p > 0.0:
             for i in range(x.shape[0]):
@@ -62,13 +69,17 @@ def _wrap(x, lo, period):
 
 
 @nb.njit(cache=True)
-def _cell_of(x, lo, inv, ncx, ncy, out):
+def _cell_of(x, lo, inv, ncx, ncy, ncz, out):
+    three = x.shape[1] == 3
     for i in range(x.shape[0]):
         cx = int(math.floor((x[i, 0] - lo[0]) * inv[0]))
         cy = int(math.floor((x[i, 1] - lo[1]) * inv[1]))
         cx = min(max(cx, 0), ncx - 1)
         cy = min(max(cy, 0), ncy - 1)
-        out[i] = cy * ncx + cx
+        cz = 0
+        if three:
+            cz = min(max(int(math.floor((x[i, 2] - lo[2]) * inv[2])), 0), ncz - 1)
+        out[i] = (cz * ncy + cy) * ncx + cx
 
 
 @nb.njit(cache=True)
@@ -87,59 +98,82 @@ def _counting_sort(cell, ncells, start, order):
 
 
 @nb.njit(parallel=True, cache=True)
-def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, period, r2max, cap, nbr, count):
+def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap, nbr,
+                count):
     """Indices within ``sqrt(r2max)`` of each query particle, ``cap`` slots per row.
 
-    The cells are scanned in a fixed order (rows of cells, then particles in cell order);
-    a neighbour cell reached across a periodic side carries the image shift of its
-    particles, so the distance test needs no rounding.
+    The cells are scanned in a fixed order (layers, rows of cells, then particles in cell
+    order; one layer in 2D); a neighbour cell reached across a periodic side carries the
+    image shift of its particles, so the distance test needs no rounding.
     """
+    three = x.shape[1] == 3
     per_x = period[0] > 0.0
     per_y = period[1] > 0.0
+    per_z = three and period[2] > 0.0
+    z0 = -1 if three else 0
+    z1 = 2 if three else 1
     for i in nb.prange(n_query):
         xi = x[i, 0]
         yi = x[i, 1]
+        zi = x[i, 2] if three else 0.0
         cx = min(max(int(math.floor((xi - lo[0]) * inv[0])), 0), ncx - 1)
         cy = min(max(int(math.floor((yi - lo[1]) * inv[1])), 0), ncy - 1)
+        cz = min(max(int(math.floor((zi - lo[2]) * inv[2])), 0), ncz - 1) if three else 0
         base = i * cap
         iu = np.uint64(i)
         n = 0
-        for dy in range(-1, 2):
-            ny = cy + dy
-            sy = 0.0
-            if ny < 0 or ny >= ncy:
-                if not per_y:
+        for dz in range(z0, z1):
+            nz = cz + dz
+            sz = 0.0
+            if nz < 0 or nz >= ncz:
+                if not per_z:
                     continue
-                if ny < 0:
-                    ny += ncy
-                    sy = -period[1]
+                if nz < 0:
+                    nz += ncz
+                    sz = -period[2]
                 else:
-                    ny -= ncy
-                    sy = period[1]
-            for dxc in range(-1, 2):
-                nx_ = cx + dxc
-                sx = 0.0
-                if nx_ < 0 or nx_ >= ncx:
-                    if not per_x:
+                    nz -= ncz
+                    sz = period[2]
+            for dy in range(-1, 2):
+                ny = cy + dy
+                sy = 0.0
+                if ny < 0 or ny >= ncy:
+                    if not per_y:
                         continue
-                    if nx_ < 0:
-                        nx_ += ncx
-                        sx = -period[0]
+                    if ny < 0:
+                        ny += ncy
+                        sy = -period[1]
                     else:
-                        nx_ -= ncx
-                        sx = period[0]
-                c = ny * ncx + nx_
-                s = np.uint64(start[c])
-                s1 = np.uint64(start[c + 1])
-                while s < s1:
-                    j = np.uint64(order[s])
-                    s += np.uint64(1)
-                    rx = xi - (x[j, 0] + sx)
-                    ry = yi - (x[j, 1] + sy)
-                    if rx * rx + ry * ry < r2max and j != iu:
-                        if n < cap:
-                            nbr[base + n] = j
-                        n += 1
+                        ny -= ncy
+                        sy = period[1]
+                for dxc in range(-1, 2):
+                    nx_ = cx + dxc
+                    sx = 0.0
+                    if nx_ < 0 or nx_ >= ncx:
+                        if not per_x:
+                            continue
+                        if nx_ < 0:
+                            nx_ += ncx
+                            sx = -period[0]
+                        else:
+                            nx_ -= ncx
+                            sx = period[0]
+                    c = (nz * ncy + ny) * ncx + nx_
+                    s = np.uint64(start[c])
+                    s1 = np.uint64(start[c + 1])
+                    while s < s1:
+                        j = np.uint64(order[s])
+                        s += np.uint64(1)
+                        rx = xi - (x[j, 0] + sx)
+                        ry = yi - (x[j, 1] + sy)
+                        r2 = rx * rx + ry * ry
+                        if three:
+                            rz = zi - (x[j, 2] + sz)
+                            r2 += rz * rz
+                        if r2 < r2max and j != iu:
+                            if n < cap:
+                                nbr[base + n] = j
+                            n += 1
         count[i] = n
 
 
@@ -153,20 +187,24 @@ def _compact_candidates(count, cap, nbr, offsets, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def _refine(x, cand_off, cand_j, chunk_start, period, h, offsets, j_out, rx_out, ry_out,
-            w_out, f_out, chunk_count):
-    """Pairs within ``2h`` among the candidates, with ``r_ij`` (minimum image), ``W``, ``F``.
+def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_out, ry_out,
+            rz_out, w_out, f_out, chunk_count):
+    """Pairs within ``2h`` among the candidates, with ``r_ij`` (minimum image), ``W``, ``F``
+    (kernel normalisation ``a``); ``rz_out`` is written in 3D only.
 
     Rows are split into contiguous chunks; chunk ``c`` writes its pairs one after another
     from slot ``cand_off[chunk_start[c]]`` and reports how many in ``chunk_count[c]``.
     ``offsets`` are relative to the same origin (the caller closes the gaps between
     chunks). Positions must lie in the periodic box, so one period corrects a separation.
     """
+    three = x.shape[1] == 3
     r2max = (SUPPORT * h) ** 2
     px = period[0]
     py = period[1]
+    pz = period[2] if three else 0.0
     hx = 0.5 * px
     hy = 0.5 * py
+    hz = 0.5 * pz
     one = np.uint64(1)
     for c in nb.prange(chunk_start.shape[0] - 1):
         r0 = chunk_start[c]
@@ -177,6 +215,7 @@ def _refine(x, cand_off, cand_j, chunk_start, period, h, offsets, j_out, rx_out,
             offsets[i] = o
             xi = x[i, 0]
             yi = x[i, 1]
+            zi = x[i, 2] if three else 0.0
             k = np.uint64(cand_off[i])
             k1 = np.uint64(cand_off[i + 1])
             while k < k1:
@@ -194,11 +233,22 @@ def _refine(x, cand_off, cand_j, chunk_start, period, h, offsets, j_out, rx_out,
                     elif ry < -hy:
                         ry += py
                 r2 = rx * rx + ry * ry
+                rz = 0.0
+                if three:
+                    rz = zi - x[jj, 2]
+                    if pz > 0.0:
+                        if rz > hz:
+                            rz -= pz
+                        elif rz < -hz:
+                            rz += pz
+                    r2 += rz * rz
                 if r2 < r2max:
                     j_out[o] = jj
                     rx_out[o] = rx
                     ry_out[o] = ry
-                    w, f = w_and_f(math.sqrt(r2), h)
+                    if three:
+                        rz_out[o] = rz
+                    w, f = w_and_f_scaled(math.sqrt(r2), h, a)
                     w_out[o] = w
                     f_out[o] = f
                     o += one
@@ -212,7 +262,7 @@ def _max_displacement2(x, xref, period):
     best = 0.0
     for i in range(x.shape[0]):
         d2 = 0.0
-        for k in range(2):
+        for k in range(x.shape[1]):
             d = x[i, k] - xref[i, k]
             p = period[k]
             if p > 0.0:
@@ -229,31 +279,40 @@ class Neighbours:
     """CSR neighbour lists of the fluid particles with pair geometry.
 
     Attributes after :meth:`build` or :meth:`update`: ``offsets`` (n_query + 1), ``j``,
-    ``rx``, ``ry``, ``w``, ``f`` (one entry per pair within ``2h``). ``skin`` (m, >= 0)
+    ``rx``, ``ry``, ``rz`` (3D; length 0 in 2D), ``w``, ``f`` (one entry per pair within
+    ``2h``); ``dim`` is the space's dimension. ``skin`` (m, >= 0)
     widens the candidate search so that :meth:`update` can skip it while particles move
     less than ``skin / 2``. Buffers are kept between builds and grown only when needed.
     """
 
-    def __init__(self, space: Space, h: float, cap: int = 48, skin: float = 0.0):
+    def __init__(self, space: Space, h: float, cap: int | None = None, skin: float = 0.0):
         self.space = space
+        self.dim = dim = int(np.asarray(space.lo).shape[0])
+        if dim not in (2, 3):
+            raise ValueError(f"Neighbours: the space must have 2 or 3 axes, got {dim}")
+        if cap is None:
+            cap = 48 if dim == 2 else 160
         self.h = float(h)
+        self.kernel_a = normalisation(self.h, dim)
         if not (skin >= 0.0 and math.isfinite(skin)):
             raise ValueError(f"Neighbours: skin must be a finite length >= 0, got {skin!r}")
         support = SUPPORT * self.h
         ext = space.hi - space.lo
-        for k in range(2):
+        for k in range(dim):
             if space.period[k] > 0 and math.floor(ext[k] / support) < 3:
                 raise ValueError(
-                    f"periodic axis {'xy'[k]} is {ext[k]:.4g} long: it must span at least three "
+                    f"periodic axis {'xyz'[k]} is {ext[k]:.4g} long: it must span at least three "
                     f"kernel supports (>= {3 * support:.4g}); use a longer domain or a smaller dx")
             if space.period[k] > 0:
                 # three cells of the search radius must fit on a periodic axis
                 skin = min(skin, max(ext[k] / 3.0 * (1 - 1e-12) - support, 0.0))
         self.skin = float(skin)
         self.radius = support + self.skin
-        self.cap = int(math.ceil(cap * (self.radius / support) ** 2))
+        self.cap = int(math.ceil(cap * (self.radius / support) ** dim))
         nc = np.maximum(np.floor(ext / self.radius).astype(np.int64), 1)
         self.ncx, self.ncy = int(nc[0]), int(nc[1])
+        self.ncz = int(nc[2]) if dim == 3 else 1
+        self.ncells = self.ncx * self.ncy * self.ncz
         self.inv = nc / ext
         self._bufsize = 0
         #: row chunks of the pair refresh (None: one per numba thread)
@@ -262,20 +321,21 @@ class Neighbours:
         self.n_updates = 0
         self.n_regrows = 0
         self.n_query = -1
+        self.rz = NO_Z
         self._xref = None
         self._pair_size = 0
 
     def cell_ids(self, x: np.ndarray) -> np.ndarray:
         out = np.empty(x.shape[0], dtype=np.int64)
-        _cell_of(x, self.space.lo, self.inv, self.ncx, self.ncy, out)
+        _cell_of(x, self.space.lo, self.inv, self.ncx, self.ncy, self.ncz, out)
         return out
 
     def sort_order(self, x: np.ndarray) -> np.ndarray:
         """Permutation that orders particles cell by cell (for memory locality)."""
         cell = self.cell_ids(x)
-        start = np.empty(self.ncx * self.ncy + 1, dtype=np.int64)
+        start = np.empty(self.ncells + 1, dtype=np.int64)
         order = np.empty(x.shape[0], dtype=np.int64)
-        _counting_sort(cell, self.ncx * self.ncy, start, order)
+        _counting_sort(cell, self.ncells, start, order)
         return order
 
     def invalidate(self) -> None:
@@ -293,7 +353,7 @@ class Neighbours:
             self.offsets = np.empty(n_query + 1, dtype=np.int64)
 
     def _search(self, x: np.ndarray, n_query: int) -> None:
-        ncells = self.ncx * self.ncy
+        ncells = self.ncells
         cell = self.cell_ids(x)
         start = np.empty(ncells + 1, dtype=np.int64)
         order = np.empty(x.shape[0], dtype=np.int64)
@@ -301,7 +361,8 @@ class Neighbours:
         while True:
             self._ensure(n_query)
             _candidates(x, n_query, start, order, self.space.lo, self.inv, self.ncx, self.ncy,
-                        self.space.period, self.radius**2, self.cap, self._nbr, self.count)
+                        self.ncz, self.space.period, self.radius**2, self.cap, self._nbr,
+                        self.count)
             mx = int(self.count.max()) if n_query else 0
             if mx <= self.cap:
                 break
@@ -320,6 +381,7 @@ class Neighbours:
             self._j = np.empty(size, dtype=np.uint32)
             self._rx = np.empty(size)
             self._ry = np.empty(size)
+            self._rz = np.empty(size) if self.dim == 3 else NO_Z
             self._w = np.empty(size)
             self._f = np.empty(size)
             self._pair_size = size
@@ -336,7 +398,10 @@ class Neighbours:
         counts = np.empty(nchunks, dtype=np.int64)
         off = self.offsets
         _refine(x, self.cand_offsets, self.cand_j, chunk_start, self.space.period, self.h,
-                off, self._j, self._rx, self._ry, self._w, self._f, counts)
+                self.kernel_a, off, self._j, self._rx, self._ry, self._rz, self._w, self._f,
+                counts)
+        arrays = (self._j, self._rx, self._ry, self._w, self._f) + (
+            (self._rz,) if self.dim == 3 else ())
         # close the gaps between chunks (none with one chunk)
         pos = int(counts[0])
         for c in range(1, nchunks):
@@ -345,13 +410,14 @@ class Neighbours:
             cnt = int(counts[c])
             if src != pos:
                 off[r0:r1] -= src - pos
-                for a in (self._j, self._rx, self._ry, self._w, self._f):
+                for a in arrays:
                     a[pos:pos + cnt] = a[src:src + cnt]    # numpy handles the overlap
             pos += cnt
         off[nq] = pos
         self.j = self._j[:pos]
         self.rx = self._rx[:pos]
         self.ry = self._ry[:pos]
+        self.rz = self._rz[:pos] if self.dim == 3 else NO_Z
         self.w = self._w[:pos]
         self.f = self._f[:pos]
         self.n_pairs = pos

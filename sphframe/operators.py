@@ -5,7 +5,8 @@ by a hook, reads the declared data it needs (volumes, the core quantities its pl
 requested, a field's boundary condition) and runs one numba pair loop
 (:mod:`sphframe.pairs`) over every fluid particle. Shapes: a scalar field is ``(n,)``
 (fluid particles first, then boundary particles), a vector field ``(n, dim)``; results
-have one row per fluid particle (``n_fluid``); ``dim`` is ``state.dim`` (2 today). Pass
+have one row per fluid particle (``n_fluid``); ``dim`` is ``state.dim`` (2 or 3, from the
+scene's domain; the same operators serve both). Pass
 ``out`` (a reused buffer, at least ``n_fluid`` rows) in a hook that runs every step;
 without it a new array is returned.
 
@@ -17,9 +18,10 @@ without it a new array is returned.
 * :func:`laplacian`: ``div(c grad f)`` in pair form, ``g_i sum_j V_j c_ij F_ij (f_i -
   f_j)``, with a per-pair coefficient ``c_ij`` (:func:`pair_mean`: the harmonic mean
   across interfaces) and the field's boundary condition; the row factor ``g_i`` is
-  ``4 / tr a_i`` (``norm="trace"``, needs ``moment_trace``: exact for ``|x|^2`` on any
-  neighbourhood), eq. 9's ``8 / (2 + tr a_i)`` (``"eq9"``) or the pressure equation's 2
-  (``"pair"``).
+  ``2d / tr a_i`` (``norm="trace"``, needs ``moment_trace``: exact for ``|x|^2`` on any
+  neighbourhood; ``4 / tr a`` in 2D), eq. 9's ``4d / (d + tr a_i)`` (``"eq9"``;
+  ``8 / (2 + tr a)`` in 2D, derived in :func:`sphframe.pairs.row_factor`) or the
+  pressure equation's 2 (``"pair"``).
 * :func:`pair_mean`: per-pair means of a per-particle value (harmonic, arithmetic, path
   averages across an interface placed by :func:`interface_distance`).
 * :func:`shepard`: kernel interpolation ``sum_j W_ij f_j / sum_j W_ij`` (eq. 13).
@@ -27,7 +29,7 @@ without it a new array is returned.
   (symmetric M-matrix) and solved by AMG-preconditioned CG, warm-started, its hierarchy
   reused across steps and carried across particle re-sorts (``reordered``).
 
-On a full lattice ``tr a = 2`` in the continuum, 1.98 for ``h = 1.6 dx``; eq. 9's factor
+On a full lattice ``tr a = d`` in the continuum, 1.98 for ``h = 1.6 dx`` in 2D; eq. 9's factor
 partly corrects the second moment of irregular or truncated supports (it halves that
 error) and carries a 0.5 % bias on a regular lattice, where ``4 / tr a`` has none; on a
 jittered lattice the error of both is set by jitter / h and does not vanish under
@@ -61,11 +63,12 @@ NORMS = {"pair": pairs.NORM_PAIR, "trace": pairs.NORM_TRACE, "eq9": pairs.NORM_E
 _OVER = {"fluid": "correction_fluid", "all": "correction_all"}
 
 
-def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all):
+def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, rz=NONE):
     """All three correction quantities at once (``B`` over all and over fluid neighbours,
     ``tr a``): the low-level kernel :func:`sphframe.pairs.correction` with everything
-    asked for."""
-    _correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, True, True, True)
+    asked for (3D: ``rz`` per pair and (n, 3, 3) tensors)."""
+    _correction(offsets, j, rx, ry, rz, f, vol, n_fluid, b_all, b_fluid, tr_all, True, True,
+                True)
 
 
 def _rows(state, out, shape):
@@ -130,7 +133,8 @@ def gradient(state, nbrs, phi, out=None, *, over="fluid", weights=None, sign=1.0
     shape = (dim,) if phi.ndim == 1 else (*phi.shape[1:], dim)
     res = _rows(state, out, shape)
     limit = state.n_fluid if over == "fluid" else state.n
-    pairs.gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, binv, u, limit,
+    pairs.gradient(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol, binv,
+                   u, limit,
                    _pair_array(weights, nbrs, "gradient"), float(sign),
                    res.reshape(res.shape[0], u.shape[1], dim))
     return res
@@ -181,7 +185,8 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
         g = gradient(state, nbrs, phi, work)
         grad = g.reshape(g.shape[0], u.shape[1], state.dim)
     rows = NONE if (row_coef is None or not consistent) else np.asarray(row_coef, dtype=float)
-    pairs.laplacian(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state.x,
+    pairs.laplacian(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+                    state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
                     rows, res.reshape(res.shape[0], u.shape[1]))
@@ -225,7 +230,8 @@ def interface_distance(state, nbrs, labels, out=None, *, r_close=1.5):
     ``labels`` (n,) (``inf`` away from it), from the midpoints of pairs closer than
     ``r_close dx`` (see :func:`sphframe.pairs.interface_distance`)."""
     res = _rows(state, out, ())
-    pairs.interface_distance(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, labels, state.n_fluid,
+    pairs.interface_distance(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, labels,
+                             state.n_fluid,
                              r_close * state.dx, res)
     return res
 
@@ -240,7 +246,7 @@ def shepard(state, nbrs, phi, out=None, *, over="fluid", weights=None):
         raise ValueError(f"shepard: over must be 'fluid' or 'all', got {over!r}")
     res = _rows(state, out, ())
     limit = state.n_fluid if over == "fluid" else state.n
-    pairs.shepard(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h), phi, limit,
+    pairs.shepard(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h, state.dim), phi, limit,
                   NONE if weights is None else weights, res)
     return res
 

@@ -1,12 +1,16 @@
 """The numba pair loops behind :mod:`sphframe.operators`: one kernel per operator.
 
 Every kernel walks the CSR neighbour lists of :mod:`sphframe.neighbours` over whole arrays
-(``offsets``, ``j``; per pair ``rx``, ``ry``, ``w``, ``f``). Conventions: ``r_ij = x_i -
+(``offsets``, ``j``; per pair ``rx``, ``ry``, ``rz``, ``w``, ``f``). Conventions: ``r_ij = x_i -
 x_j``, ``grad_i W_ij = F_ij r_ij`` with ``F = (dW/dr)/r < 0``, particle volume
 ``V_j = 1/psi_j``; only the fluid particles ``i < n_query`` are rows; a neighbour
 ``j >= n_fluid`` is a boundary (wall) particle. Fields with components are ``(n, m)``
 arrays (``m = 1`` for a scalar, viewed so by the callers); the kernels loop over the
 components outside the pair loop, so that each sum stays in a register.
+
+The same kernels serve 2D and 3D: ``rz`` has one entry per pair in 3D and length 0 in 2D,
+and each kernel takes the dimension from its arguments' shapes once, outside its loops
+(``three``), so that a 2D run executes the arithmetic it always did.
 
 Plugins call the wrappers of :mod:`sphframe.operators`; these kernels are the low-level
 layer (tests reach them directly with their own clouds).
@@ -22,9 +26,47 @@ from .boundary import DIRICHLET, DROP, NEUMANN, SLIP
 #: pair means of :func:`pair_mean` (see there)
 HARMONIC, ARITHMETIC, PATH, PATH_INVERSE, DEFINED = 0, 1, 2, 3, 4
 #: row normalisations of :func:`laplacian`: the pressure equation's plain pair sum
-#: ``2 sum``; ``4 / tr a_i`` (exact for ``|x|^2`` on any neighbourhood); eq. 9's
-#: ``8 / (2 + tr a_i)``
+#: ``2 sum``; ``2d / tr a_i`` (exact for ``|x|^2`` on any neighbourhood); eq. 9's
+#: ``4d / (d + tr a_i)`` (``8 / (2 + tr a_i)`` in 2D; see :func:`row_factor`)
 NORM_PAIR, NORM_TRACE, NORM_EQ9 = 0, 1, 2
+
+
+@nb.njit(cache=True, inline="always")
+def row_factor(norm, tr_a, dim):
+    """The factor ``g_i`` that turns ``S_i = sum_j V_j F_ij (u_i - u_j)`` into the
+    Laplacian in ``dim`` dimensions, for the moment trace ``tr_a = tr a_i``.
+
+    Derivation. With ``r = r_ij = x_i - x_j``, Taylor's expansion about ``x_i`` gives
+    ``u_i - u_j = r . grad u - (1/2) r r : H`` (``H`` the Hessian), so
+
+        S_i = m_i . grad u + (1/2) a_i : H,   a_i = -sum_j V_j F_ij r r,
+        m_i = sum_j V_j F_ij r
+
+    (the first moment ``m_i`` vanishes on a symmetric support). On a full support in
+    the continuum ``a_i`` is the identity in any dimension: ``int -F r_k r_l dV =
+    delta_kl / d int -W'(r) r dV = delta_kl / d (d int W dV) = delta_kl`` (integration
+    by parts, ``int W = 1``), so ``tr a = d`` and ``S = lap u / 2``: the plain pair sum
+    needs ``g = 2`` whatever the dimension (:data:`NORM_PAIR`).
+
+    On a truncated or irregular support take ``a_i`` as isotropic with its own trace,
+    ``a_i ~ (tr a_i / d) I``: then ``S = (tr a_i / (2 d)) lap u`` and ``g = 2 d / tr a_i``
+    (:data:`NORM_TRACE`; ``4 / tr a`` in 2D), exact for ``|x|^2`` on any support.
+
+    Eq. 9 of the paper, ``lap u (2 + a^kk) = 8 S`` in 2D, corrects by half as much: it
+    replaces the ratio ``tr a / d`` by its mean with the continuum's 1,
+    ``(1 + tr a / d) / 2``, i.e. ``g = 2 / ((1 + tr a / d) / 2) = 4 d / (d + tr a)``. The
+    two constants follow from two conditions: ``g = 2`` at ``tr a = d`` (consistency on a
+    full support: ``alpha + d = beta / 2`` for ``g = beta / (alpha + tr a)``) and the
+    2D form's sensitivity to the trace, ``d ln(g tr a) / d tr a = 1 / (2 tr a)`` at ``tr
+    a = d`` (half that of the plain sum: ``beta = 4 alpha``); hence ``alpha = d``,
+    ``beta = 4 d``: ``(2 +, 8)`` in 2D, ``(3 +, 12)`` in 3D (:data:`NORM_EQ9`). Eq. 8
+    (vectors) carries the same constants per component.
+    """
+    if norm == NORM_TRACE:
+        return 2.0 * dim / tr_a
+    if norm == NORM_EQ9:
+        return 4.0 * dim / (dim + tr_a)
+    return 2.0
 
 
 @nb.njit(parallel=True, cache=True)
@@ -58,13 +100,44 @@ def _put_inv2(out, i, axx, axy, ayy):
     out[i, 1, 1] = b11
 
 
+@nb.njit(cache=True, inline="always")
+def _put_inv3(out, i, axx, axy, axz, ayy, ayz, azz):
+    """``out[i]`` = the inverse of the symmetric 3x3 moment matrix (the identity when it is
+    singular: an isolated particle gets no correction)."""
+    c00 = ayy * azz - ayz * ayz
+    c01 = axz * ayz - axy * azz
+    c02 = axy * ayz - axz * ayy
+    det = axx * c00 + axy * c01 + axz * c02
+    if abs(det) < 1e-12:
+        for a in range(3):
+            for b in range(3):
+                out[i, a, b] = 1.0 if a == b else 0.0
+        return
+    inv = 1.0 / det
+    c11 = axx * azz - axz * axz
+    c12 = axy * axz - axx * ayz
+    c22 = axx * ayy - axy * axy
+    out[i, 0, 0] = c00 * inv
+    out[i, 0, 1] = c01 * inv
+    out[i, 0, 2] = c02 * inv
+    out[i, 1, 0] = c01 * inv
+    out[i, 1, 1] = c11 * inv
+    out[i, 1, 2] = c12 * inv
+    out[i, 2, 0] = c02 * inv
+    out[i, 2, 1] = c12 * inv
+    out[i, 2, 2] = c22 * inv
+
+
 @nb.njit(parallel=True, cache=True)
-def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want_all,
+def correction(offsets, j, rx, ry, rz, f, vol, n_fluid, b_all, b_fluid, tr_all, want_all,
                want_fluid, want_trace):
     """Inverse moment matrices ``B = (-sum_j V_j F_ij r_ij r_ij)^-1`` over all neighbours
     (``b_all``) and over fluid neighbours (``b_fluid``), and ``tr a_i`` of the all-neighbour
-    moments (``tr_all``); only the parts asked for (``want_*``) are computed and written."""
+    moments (``tr_all``); only the parts asked for (``want_*``) are computed and written.
+    The dimension is that of the tensors (``b_all.shape[1]``, 2 or 3; the z moments are
+    summed in 3D only)."""
     n = offsets.shape[0] - 1
+    three = b_all.shape[1] == 3
     need_all = want_all or want_trace
     for i in nb.prange(n):
         axx = 0.0
@@ -73,6 +146,12 @@ def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want
         fxx = 0.0
         fxy = 0.0
         fyy = 0.0
+        axz = 0.0
+        ayz = 0.0
+        azz = 0.0
+        fxz = 0.0
+        fyz = 0.0
+        fzz = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             c = -vol[jj] * f[k]
@@ -87,19 +166,37 @@ def correction(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, want
                 fxx += xx
                 fxy += xy
                 fyy += yy
+            if three:
+                xz = c * rx[k] * rz[k]
+                yz = c * ry[k] * rz[k]
+                zz = c * rz[k] * rz[k]
+                if need_all:
+                    axz += xz
+                    ayz += yz
+                    azz += zz
+                if want_fluid and jj < n_fluid:
+                    fxz += xz
+                    fyz += yz
+                    fzz += zz
         if want_trace:
-            tr_all[i] = axx + ayy
+            tr_all[i] = axx + ayy + azz if three else axx + ayy
         if want_all:
-            _put_inv2(b_all, i, axx, axy, ayy)
+            if three:
+                _put_inv3(b_all, i, axx, axy, axz, ayy, ayz, azz)
+            else:
+                _put_inv2(b_all, i, axx, axy, ayy)
         if want_fluid:
-            _put_inv2(b_fluid, i, fxx, fxy, fyy)
+            if three:
+                _put_inv3(b_fluid, i, fxx, fxy, fxz, fyy, fyz, fzz)
+            else:
+                _put_inv2(b_fluid, i, fxx, fxy, fyy)
 
 
 @nb.njit(parallel=True, cache=True)
-def gradient(offsets, j, rx, ry, f, vol, binv, u, n_limit, weight, sign, out):
+def gradient(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out):
     """Corrected gradient (eq. 7) of each component of ``u`` (n, m):
     ``out[i, c] = sign B_i sum_j V_j w_ij (u_jc - u_ic) F_ij r_ij`` (``out`` (n_query, m,
-    2)), neighbours ``j >= n_limit`` skipped; ``weight`` is a per-pair factor ``w_ij``
+    dim)), neighbours ``j >= n_limit`` skipped; ``weight`` is a per-pair factor ``w_ij``
     (length 0: none).
 
     Pass ``n_limit = n`` (all particles) with the all-neighbour tensor, or
@@ -110,10 +207,12 @@ def gradient(offsets, j, rx, ry, f, vol, binv, u, n_limit, weight, sign, out):
     n = offsets.shape[0] - 1
     m = u.shape[1]
     weighted = weight.shape[0] > 0
+    three = out.shape[2] == 3
     for i in nb.prange(n):
         for c in range(m):
             gx = 0.0
             gy = 0.0
+            gz = 0.0
             ui = u[i, c]
             for k in range(offsets[i], offsets[i + 1]):
                 jj = j[k]
@@ -124,8 +223,15 @@ def gradient(offsets, j, rx, ry, f, vol, binv, u, n_limit, weight, sign, out):
                     q *= weight[k]
                 gx += q * rx[k]
                 gy += q * ry[k]
-            out[i, c, 0] = sign * (binv[i, 0, 0] * gx + binv[i, 0, 1] * gy)
-            out[i, c, 1] = sign * (binv[i, 1, 0] * gx + binv[i, 1, 1] * gy)
+                if three:
+                    gz += q * rz[k]
+            if three:
+                for a in range(3):
+                    out[i, c, a] = sign * (binv[i, a, 0] * gx + binv[i, a, 1] * gy
+                                           + binv[i, a, 2] * gz)
+            else:
+                out[i, c, 0] = sign * (binv[i, 0, 0] * gx + binv[i, 0, 1] * gy)
+                out[i, c, 1] = sign * (binv[i, 1, 0] * gx + binv[i, 1, 1] * gy)
 
 
 @nb.njit(cache=True, inline="always")
@@ -141,12 +247,13 @@ def wall_distances(x, i, b, normal, offset, floor):
 
 
 @nb.njit(parallel=True, cache=True)
-def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
-              floor, norm, tr_a, divide, grad, row_coef, out):
+def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+              offset, floor, norm, tr_a, divide, grad, row_coef, out):
     """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
     (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
-    ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``4 / tr a_i`` (:data:`NORM_TRACE`) or
-    ``8 / (2 + tr a_i)`` (:data:`NORM_EQ9`), divided by ``divide[i]`` when given.
+    ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``2d / tr a_i`` (:data:`NORM_TRACE`) or
+    ``4d / (d + tr a_i)`` (:data:`NORM_EQ9`; :func:`row_factor`), divided by
+    ``divide[i]`` when given; ``d`` is the dimension of ``x``.
 
     A boundary neighbour ``b`` enters by its condition (``kind``, ``value``, ``normal``,
     ``offset``; see :mod:`sphframe.boundary`; ``kind`` of length 0: every boundary pair
@@ -155,7 +262,7 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
     component only; other boundary pairs (zero flux) drop out. ``d_i`` is at least
     ``floor``.
 
-    With ``grad`` (n_query, m, 2) given, the gradient of ``u`` at the rows (corrected, over
+    With ``grad`` (n_query, m, dim) given, the gradient of ``u`` at the rows (corrected, over
     fluid neighbours), each pair's difference loses its linear part, ``u_i - u_j - r_ij .
     grad u_i`` (for a Dirichlet or Neumann wall pair, the mirror's ``(d_i + d_b) n . grad
     u_i``; a zero-flux wall pair, which drops out of the sum, still gives up its linear
@@ -176,13 +283,10 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
     has_div = divide.shape[0] > 0
     has_grad = grad.shape[0] > 0
     has_row = row_coef.shape[0] > 0
+    dim = x.shape[1]
+    three = dim == 3
     for i in nb.prange(n):
-        if norm == NORM_TRACE:
-            g = 4.0 / tr_a[i]
-        elif norm == NORM_EQ9:
-            g = 8.0 / (2.0 + tr_a[i])
-        else:
-            g = 2.0
+        g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
         if has_div:
             g = g / divide[i]
         for c in range(m):
@@ -190,6 +294,7 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
             ui = u[i, c]
             gx = grad[i, c, 0] if has_grad else 0.0
             gy = grad[i, c, 1] if has_grad else 0.0
+            gz = grad[i, c, 2] if (has_grad and three) else 0.0
             for k in range(offsets[i], offsets[i + 1]):
                 jj = j[k]
                 ck = coef[k] if has_coef else 1.0
@@ -197,6 +302,8 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
                     d = ui - u[jj, c]
                     if has_grad:
                         lin = gx * rx[k] + gy * ry[k]
+                        if three:
+                            lin += gz * rz[k]
                         if has_row:
                             s -= vol[jj] * row_coef[i] * f[k] * lin
                         else:
@@ -209,7 +316,10 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
                         d = beta * (ui - value[jj, c])
                         if has_grad:
                             d0, _ = wall_distances(x, i, jj, normal, offset, -np.inf)
-                            d -= beta * d0 * (gx * normal[jj, 0] + gy * normal[jj, 1])
+                            gn = gx * normal[jj, 0] + gy * normal[jj, 1]
+                            if three:
+                                gn += gz * normal[jj, 2]
+                            d -= beta * d0 * gn
                     elif kb == SLIP:
                         di, db = wall_distances(x, i, jj, normal, offset, floor)
                         beta = 1.0 + db / di
@@ -222,14 +332,20 @@ def laplacian(offsets, j, rx, ry, f, vol, x, coef, u, n_fluid, kind, value, norm
                         s += vol[jj] * f[k] * (-(di + db) * value[jj, c])
                         if not has_grad:
                             continue
-                        d = -(di + db) * (gx * normal[jj, 0] + gy * normal[jj, 1])
+                        gn = gx * normal[jj, 0] + gy * normal[jj, 1]
+                        if three:
+                            gn += gz * normal[jj, 2]
+                        d = -(di + db) * gn
                     else:
                         # zero flux: the pair drops out; with the linear part removed, the
                         # pair's first moment still counts, so that a full support (walls
                         # included: zero on a lattice) leaves the zero-flux sum alone
                         if has_grad:
                             cw = row_coef[i] if has_row else ck
-                            s -= vol[jj] * cw * f[k] * (gx * rx[k] + gy * ry[k])
+                            lin = gx * rx[k] + gy * ry[k]
+                            if three:
+                                lin += gz * rz[k]
+                            s -= vol[jj] * cw * f[k] * lin
                         continue
                 s += vol[jj] * ck * f[k] * d
             out[i, c] = g * s
@@ -319,7 +435,7 @@ def pair_mean(offsets, j, a, n_fluid, mode, dist, smooth, out):
 
 
 @nb.njit(parallel=True, cache=True)
-def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
+def interface_distance(offsets, j, rx, ry, rz, label, n_fluid, r_close, dist):
     """Distance from each fluid particle near an interface (between particles of different
     ``label``: a density, a phase index) to the interface (``inf`` for particles with no
     neighbour of another label).
@@ -334,6 +450,7 @@ def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
     ``dx / 16``.
     """
     n = offsets.shape[0] - 1
+    three = rz.shape[0] > 0
     rc2 = r_close * r_close
     # 1: owns a close pair across the interface; 2: another label within the support
     mark = np.zeros(n, dtype=np.int8)
@@ -345,7 +462,10 @@ def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
             if ll >= n_fluid or label[ll] == ri:
                 continue
             m = 2
-            if rx[k] * rx[k] + ry[k] * ry[k] < rc2:
+            d2 = rx[k] * rx[k] + ry[k] * ry[k]
+            if three:
+                d2 += rz[k] * rz[k]
+            if d2 < rc2:
                 m = 1
                 break
         mark[i] = m
@@ -362,6 +482,8 @@ def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
                 if ll >= n_fluid or label[ll] == ri:
                     continue
                 d2 = rx[k] * rx[k] + ry[k] * ry[k]
+                if three:
+                    d2 += rz[k] * rz[k]
                 if d2 < rc2:
                     best = min(best, 0.25 * d2)
         # neighbours' close pairs: x_i - midpoint = r_ik + r_kl / 2
@@ -375,11 +497,17 @@ def interface_distance(offsets, j, rx, ry, label, n_fluid, r_close, dist):
                 if ll >= n_fluid or label[ll] == rk:
                     continue
                 d2 = rx[q] * rx[q] + ry[q] * ry[q]
+                if three:
+                    d2 += rz[q] * rz[q]
                 if d2 >= rc2:
                     continue
                 ex = rx[k] + 0.5 * rx[q]
                 ey = ry[k] + 0.5 * ry[q]
-                best = min(best, ex * ex + ey * ey)
+                e2 = ex * ex + ey * ey
+                if three:
+                    ez = rz[k] + 0.5 * rz[q]
+                    e2 += ez * ez
+                best = min(best, e2)
         dist[i] = np.sqrt(best)
 
 

@@ -7,11 +7,16 @@ from .hookspecs import hookimpl
 
 class Plugin:
     """Convenience base: a ``name``, declared ``requires``/``provides`` field names, and
-    ``params()`` used to describe the plugin in the history's global attributes."""
+    ``params()`` used to describe the plugin in the history's global attributes.
+
+    ``dimensions``: the space dimensions the plugin supports. A scene of any other
+    dimension refuses it at construction, naming it (a plugin without the attribute is
+    taken to be 2D only: its kernels were written for ``(n, 2)`` arrays)."""
 
     name: str = ""
     requires: tuple = ()
     provides: tuple = ()
+    dimensions: tuple = (2,)
 
     def params(self) -> dict:
         return {}

@@ -138,22 +138,29 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
 
 
 @nb.njit(parallel=True, cache=True)
-def flux_divergence(offsets, j, rx, ry, f, vol, u, n_fluid, out):
+def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
     """Velocity divergence for the PPE source with the Neumann condition in flux form.
 
     Boundary particles carry their prescribed (wall) velocity and enter with weight 2:
     the one-sided Laplacian near a wall sees twice the first moment of the missing
     support, so doubling the wall flux makes ``dp/dn = rho (u* - u_wall).n / dt`` hold and
-    a hydrostatic pressure is an exact discrete solution.
+    a hydrostatic pressure is an exact discrete solution (the factor 2 is the ratio of the
+    Laplacian's pair factor to the gradient's, the same in any dimension). ``rz``: the z
+    separations in 3D (length 0 in 2D).
     """
     n = offsets.shape[0] - 1
+    three = rz.shape[0] > 0
     for i in nb.prange(n):
         s = 0.0
         ux = u[i, 0]
         uy = u[i, 1]
+        uz = u[i, 2] if three else 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            c = vol[jj] * f[k] * ((u[jj, 0] - ux) * rx[k] + (u[jj, 1] - uy) * ry[k])
+            du = (u[jj, 0] - ux) * rx[k] + (u[jj, 1] - uy) * ry[k]
+            if three:
+                du += (u[jj, 2] - uz) * rz[k]
+            c = vol[jj] * f[k] * du
             if jj >= n_fluid:
                 c *= 2.0
             s += c

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import registry
-from .geometry import SIDES, Box, Shape, lattice_counts
+from .geometry import AXES, SIDES, Box, Shape, lattice_counts, sides_for
 from .kernel import H_FACTOR
 
 MIN_PARTICLES_ACROSS = 8
@@ -87,7 +87,8 @@ class Scene:
     Parameters
     ----------
     domain : Box
-        The fluid domain.
+        The fluid domain; its dimension is the scene's (``Box(w, h)``: 2D,
+        ``Box(w, h, d)``: 3D, with the sides ``back``/``front`` at z- and z+).
     dx : float
         Initial particle spacing (m); at least 8 particles across each side.
     fluids : list of Fluid
@@ -101,7 +102,7 @@ class Scene:
     shifting : bool or plugin
         Particle shifting (paper eq. 18, alpha = 0.05), on by default.
     initial_velocity : callable, optional
-        ``f(x) -> v`` on the (n, 2) array of fluid positions.
+        ``f(x) -> v`` on the (n, dim) array of fluid positions.
     pressure_reference : str, optional
         A side whose adjacent fluid layer sets the pressure zero. A closed or periodic box
         fixes pressure only up to a constant; this is the gauge (the paper's "Dirichlet
@@ -165,12 +166,12 @@ class Scene:
         if not isinstance(self.meta, dict):
             raise ValueError(f"Scene: meta must be a dict, got {self.meta!r}")
         self.dx = check_number("Scene", "dx", self.dx, lo=0.0, lo_open=True)
-        nx, ny = lattice_counts(self.domain, self.dx)
-        if min(nx, ny) < MIN_PARTICLES_ACROSS:
+        counts = lattice_counts(self.domain, self.dx)
+        if min(counts) < MIN_PARTICLES_ACROSS:
             raise ValueError(
-                f"Scene: dx = {self.dx:g} leaves {nx} x {ny} particles; at least "
-                f"{MIN_PARTICLES_ACROSS} across each side are needed "
-                f"(dx <= {min(self.domain.width, self.domain.height) / MIN_PARTICLES_ACROSS:g})")
+                f"Scene: dx = {self.dx:g} leaves {' x '.join(map(str, counts))} particles; "
+                f"at least {MIN_PARTICLES_ACROSS} across each side are needed "
+                f"(dx <= {min(self.domain.size) / MIN_PARTICLES_ACROSS:g})")
         self.cfl = check_number("Scene", "cfl", self.cfl, lo=0.0, hi=1.0, lo_open=True)
         self.dt_max = check_number("Scene", "dt_max", self.dt_max, lo=0.0, lo_open=True,
                                    allow_none=True)
@@ -195,12 +196,13 @@ class Scene:
 
             self.scheme = check_name(self.scheme, "Scene: scheme")
         self._check_fluids()
-        if self.pressure_reference is not None and self.pressure_reference not in SIDES:
-            raise ValueError(f"Scene: pressure_reference must be one of {SIDES} or None, got "
-                             f"{self.pressure_reference!r}")
+        if self.pressure_reference is not None and self.pressure_reference not in self.sides:
+            raise ValueError(f"Scene: pressure_reference must be one of {self.sides} or None, "
+                             f"got {self.pressure_reference!r}")
         if self.initial_velocity is not None and not callable(self.initial_velocity):
             raise ValueError("Scene: initial_velocity must be a function f(x) -> v")
         self.plugins = self._resolve_plugins()
+        self._check_dimensions()
         self._check_sides()
         pm = registry.build_manager(self.plugins)
         pm.hook.sph_validate(scene=self)
@@ -211,7 +213,17 @@ class Scene:
         return H_FACTOR * self.dx
 
     @property
-    def counts(self) -> tuple[int, int]:
+    def dim(self) -> int:
+        """The space dimension: the domain's (2 or 3)."""
+        return self.domain.dim
+
+    @property
+    def sides(self) -> tuple[str, ...]:
+        """The domain's sides (four in 2D, six in 3D: :mod:`sphframe.geometry`)."""
+        return sides_for(self.dim)
+
+    @property
+    def counts(self) -> tuple[int, ...]:
         return lattice_counts(self.domain, self.dx)
 
     def _check_fluids(self):
@@ -225,16 +237,22 @@ class Scene:
             raise ValueError(f"Scene: exactly one fluid must have region=None (the one filling "
                              f"the rest of the domain); got {len(bulk)}: {bulk}")
         lo, hi = self.domain.lo, self.domain.hi
+        box = " x ".join(f"[{a:g}, {b:g}]" for a, b in zip(lo, hi))
         for f in self.fluids:
             if f.region is None:
                 continue
+            rdim = f.region.dim
+            if rdim is not None and rdim != self.dim:
+                raise ValueError(f"Fluid '{f.name}': region {f.region} is a {rdim}D shape in a "
+                                 f"{self.dim}D domain (2D: Box, Circle, Ellipse; 3D: Box, "
+                                 f"Sphere, Ellipsoid, Cylinder)")
             b = f.region.bounds()
             if b is not None and (np.any(b[1] <= lo) or np.any(b[0] >= hi)):
                 raise ValueError(f"Fluid '{f.name}': region {f.region} lies outside the domain "
-                                 f"[{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}]")
+                                 f"{box}")
             if b is not None and (np.any(b[0] < lo - 1e-12) or np.any(b[1] > hi + 1e-12)):
                 raise ValueError(f"Fluid '{f.name}': region {f.region} reaches outside the domain "
-                                 f"[{lo[0]:g}, {hi[0]:g}] x [{lo[1]:g}, {hi[1]:g}]")
+                                 f"{box}")
 
     def _resolve_plugins(self):
         plugins = [registry.resolve(p) for p in self.physics]
@@ -247,6 +265,16 @@ class Scene:
             plugins.append(registry.resolve(self.shifting))
         return plugins
 
+    def _check_dimensions(self):
+        """Every plugin supports the domain's dimension (its ``dimensions``; 2D only when
+        it does not say)."""
+        for p in self.plugins:
+            dims = tuple(getattr(p, "dimensions", (2,)))
+            if self.dim not in dims:
+                raise ValueError(f"{registry.plugin_name(p)}: {self.dim}D is not supported "
+                                 f"yet (the plugin supports "
+                                 f"{' and '.join(f'{d}D' for d in dims)} only)")
+
     def _check_sides(self):
         owner: dict[str, str] = {}
         kinds: dict[str, str] = {}
@@ -258,8 +286,10 @@ class Scene:
         for name, answers in claims:
             claimed = {k: v for a in answers for k, v in (a or {}).items()}
             for s, kind in (claimed or {}).items():
-                if s not in SIDES:
-                    raise ValueError(f"{name}: claims side {s!r}; sides are {list(SIDES)}")
+                if s not in self.sides:
+                    extra = (f" (side '{s}' exists in 3D only)" if s in SIDES else "")
+                    raise ValueError(f"{name}: claims side {s!r}; the sides of this "
+                                     f"{self.dim}D domain are {list(self.sides)}{extra}")
                 if kind not in SIDE_KINDS:
                     raise ValueError(f"{name}: side '{s}' claimed as {kind!r}; a side is one "
                                      f"of {list(SIDE_KINDS)}")
@@ -272,10 +302,11 @@ class Scene:
         self.side_owner = owner
         #: side -> "wall" or "periodic"
         self.side_kinds = kinds
-        missing = [s for s in SIDES if s not in owner]
+        missing = [s for s in self.sides if s not in owner]
         if missing:
+            axes = "/".join(f"'{a}'" for a in AXES[: self.dim])
             raise ValueError(f"Scene: no boundary condition on side(s) {missing}; add "
-                             f"Walls(...) for them or Periodic('x'/'y')")
+                             f"Walls(...) for them or Periodic({axes})")
 
     def _check_boundary_conditions(self, pm):
         """The fields' wall conditions: on wall sides only, each (field, side) stated once;
@@ -292,9 +323,9 @@ class Scene:
                                  f"{{field: {{side: condition}}}}, got {conds!r}")
             for fname, sides in conds.items():
                 for s, cond in (sides or {}).items():
-                    if s not in SIDES:
+                    if s not in self.sides:
                         raise ValueError(f"{name}: boundary condition of '{fname}' on side "
-                                         f"{s!r}; sides are {list(SIDES)}")
+                                         f"{s!r}; sides are {list(self.sides)}")
                     kind = self.side_kinds.get(s)
                     if kind == "periodic":
                         raise ValueError(f"{name}: boundary condition of '{fname}' given on "

@@ -7,7 +7,7 @@ boundary particles (walls) follow and never move. Every per-particle array has l
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -16,7 +16,10 @@ import numpy as np
 class FieldSpec:
     """A per-particle array a plugin needs.
 
-    ``shape`` is the shape per particle (``()`` scalar, ``(2,)`` vector: ``(dim,)``);
+    ``shape`` is the shape per particle: ``()`` scalar, ``("dim",)`` a vector of the
+    scene's dimension (the string :data:`DIM` stands for 2 or 3 and is resolved when the
+    field is allocated: ``state.specs`` holds whole numbers), ``("dim", "dim")`` a tensor;
+    a fixed ``(2,)`` stays two components in 3D too;
     ``saved`` puts it in the history, under ``history_name`` when given (else ``name``);
     ``units`` and ``long_name`` become its netCDF attributes; ``owner`` names the declaring
     party in error messages.
@@ -38,29 +41,38 @@ class FieldSpec:
         return self.history_name or self.name
 
 
+#: the placeholder for the space dimension in a :class:`FieldSpec` shape
+DIM = "dim"
+
+
+def resolve_shape(shape, dim: int) -> tuple:
+    """``shape`` with every :data:`DIM` replaced by ``dim``."""
+    return tuple(dim if s == DIM else int(s) for s in shape)
+
+
 VOLUME_POTENTIAL = FieldSpec("volume_potential", (), units="kg m-1",
                              long_name="potential of the volume-relaxation displacement",
                              owner="core")
 
 CORE_FIELDS = (
-    FieldSpec("x", (2,), units="m", long_name="particle position", saved=True, owner="core",
+    FieldSpec("x", (DIM,), units="m", long_name="particle position", saved=True, owner="core",
               history_name="position"),
-    FieldSpec("v", (2,), units="m s-1", long_name="particle velocity", saved=True, owner="core",
+    FieldSpec("v", (DIM,), units="m s-1", long_name="particle velocity", saved=True, owner="core",
               history_name="velocity"),
     FieldSpec("p", (), units="Pa", long_name="pressure", saved=True, owner="core",
               history_name="pressure"),
     FieldSpec("rho", (), units="kg m-3", long_name="density", owner="core"),
     FieldSpec("phase", (), dtype="i8", long_name="phase index", owner="core"),
     FieldSpec("vol", (), units="m2", long_name="particle volume 1/psi", owner="core"),
-    FieldSpec("acc", (2,), units="m s-2", long_name="acceleration from forces", owner="core"),
-    FieldSpec("dr", (2,), units="m", long_name="shifting displacement", owner="core"),
+    FieldSpec("acc", (DIM,), units="m s-2", long_name="acceleration from forces", owner="core"),
+    FieldSpec("dr", (DIM,), units="m", long_name="shifting displacement", owner="core"),
 )
 
 #: the geometry of the boundary particles, declared by the core when a boundary plugin
 #: supplies particles: each one's inward normal and wall plane ``n . x_plane`` of its own
 #: side (the side it lies deepest behind)
 WALL_FIELDS = (
-    FieldSpec("wall_normal", (2,), units="1", long_name="inward normal of the particle's wall "
+    FieldSpec("wall_normal", (DIM,), units="1", long_name="inward normal of the particle's wall "
               "side", owner="core"),
     FieldSpec("wall_offset", (), units="m", long_name="wall plane offset n . x_plane",
               owner="core"),
@@ -131,6 +143,8 @@ class ParticleState:
     dt_reason: str = ""
     dt_hint: str = ""
     ids: np.ndarray | None = None
+    #: the space dimension the fields' ``"dim"`` axes take (the scene's, from its domain)
+    space_dim: int = 2
     _quantities: dict = field(default_factory=dict, repr=False)
     _boundary: dict = field(default_factory=dict, repr=False)
 
@@ -171,6 +185,9 @@ class ParticleState:
         return self.n_fluid + self.n_boundary
 
     def allocate(self, spec: FieldSpec) -> np.ndarray:
+        shape = resolve_shape(spec.shape, self.space_dim)
+        if shape != tuple(spec.shape):
+            spec = replace(spec, shape=shape)
         if spec.name in self.specs:
             old = self.specs[spec.name]
             if (old.shape, old.dtype) != (spec.shape, spec.dtype):

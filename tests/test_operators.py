@@ -23,7 +23,7 @@ from sphframe.kernel import w0
 def grad(c, phi, binv=None, n_limit=None):
     out = np.empty((c.n, 1, 2))
     nb = c.nbrs
-    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol,
+    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, c.vol,
                 c.b_all if binv is None else binv, phi.reshape(-1, 1),
                 c.n if n_limit is None else n_limit, op.NONE, 1.0, out)
     return out[:, 0]
@@ -32,14 +32,15 @@ def grad(c, phi, binv=None, n_limit=None):
 def div(c, u):
     g = np.empty((c.n, 2, 2))
     nb = c.nbrs
-    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol, c.b_all, u, c.n, op.NONE, 1.0, g)
+    op.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, c.vol, c.b_all, u, c.n, op.NONE,
+                1.0, g)
     return g[:, 0, 0] + g[:, 1, 1]
 
 
 def lap(c, phi):
     out = np.empty((c.n, 1))
     nb = c.nbrs
-    op.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, c.vol, c.x, op.NONE,
+    op.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, c.vol, c.x, op.NONE,
                  phi.reshape(-1, 1), c.n, op.NONE_KIND, op.NONE_2D, op.NONE_2D, op.NONE, 0.0,
                  op.NORM_EQ9, c.tr_a, op.NONE, op.NONE_3D, op.NONE, out)
     return out[:, 0]

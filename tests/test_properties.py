@@ -67,7 +67,7 @@ def cloud(x, dx, n_fluid=None):
 
 def gradient(nb, vol, binv, phi, n_limit):
     out = np.empty((nb.n_query, 1, 2))
-    pairs.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, vol, binv, phi.reshape(-1, 1),
+    pairs.gradient(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, vol, binv, phi.reshape(-1, 1),
                    n_limit, pairs.NONE, 1.0, out)
     return out[:, 0]
 
@@ -128,7 +128,7 @@ def quadratic(x, c, b, hxx, hyy, hxy):
 def laplacian_eq9(nb, vol, tr_a, phi):
     out = np.empty((nb.n_query, 1))
     n = vol.shape[0]
-    pairs.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, vol, np.zeros((n, 2)),
+    pairs.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, vol, np.zeros((n, 2)),
                     pairs.NONE, phi.reshape(-1, 1), n, pairs.NONE_KIND, pairs.NONE_2D,
                     pairs.NONE_2D, pairs.NONE, 0.0, pairs.NORM_EQ9, tr_a, pairs.NONE,
                     pairs.NONE_3D, pairs.NONE, out)

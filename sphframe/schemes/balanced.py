@@ -79,12 +79,12 @@ class BalancedScheme(Scheme):
         self._rho_s = st.rho.copy()
         self._pair_buf = None
         self._acc_buf = None
-        self._vold = np.zeros((nf, 2))
-        self._xold = np.zeros((nf, 2))
+        self._vold = np.zeros((nf, st.dim))
+        self._xold = np.zeros((nf, st.dim))
         self._div = np.zeros(nf)
-        self._ap = np.zeros((nf, 2))
-        self._acc_bal = np.zeros((nf, 2))
-        self._dr_vol = np.zeros((nf, 2))
+        self._ap = np.zeros((nf, st.dim))
+        self._acc_bal = np.zeros((nf, st.dim))
+        self._dr_vol = np.zeros((nf, st.dim))
         self._dist = np.full(nf, np.inf)
         self.ppe = AMGSolver("pressure", rtol=sc.meta.get("ppe_rtol", 1e-8))
         self.volume_solver = AMGSolver("volume relaxation",
@@ -155,7 +155,7 @@ class BalancedScheme(Scheme):
         Returns the matrix and the corrector's pair coefficients (a reused buffer)."""
         st = self.state
         nf = st.n_fluid
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
         inv_acc = self.acceleration_pairs(nb, inv_rho)

@@ -72,15 +72,15 @@ import numpy as np
 
 from .. import operators as op
 from ..poisson import assemble, flux_divergence
-from ..state import FieldSpec
+from ..state import DIM, FieldSpec
 from .balanced import BalancedScheme
 from .base import Stopwatch
 
 TOTAL_ACCELERATION = FieldSpec(
-    "total_acceleration", (2,), units="m s-2", saved=True, owner="ipc2",
+    "total_acceleration", (DIM,), units="m s-2", saved=True, owner="ipc2",
     long_name="total acceleration at the end of the last step (forces and filtered pressure)")
 SHIFT_VELOCITY = FieldSpec(
-    "shift_velocity", (2,), units="m s-1", saved=True, owner="ipc2",
+    "shift_velocity", (DIM,), units="m s-1", saved=True, owner="ipc2",
     long_name="shifting displacement per unit time of the last step")
 PRESSURE_1 = FieldSpec("pressure_1", (), units="Pa", saved=True, owner="ipc2",
                        long_name="pressure one step back")
@@ -123,9 +123,9 @@ class IPC2Scheme(BalancedScheme):
     def attach(self, model):
         super().attach(model)
         nf = self.state.n_fluid
-        self._vhalf = np.zeros((nf, 2))
+        self._vhalf = np.zeros((nf, self.state.dim))
         self._pf = np.zeros(self.state.n)
-        self._apf = np.zeros((nf, 2))
+        self._apf = np.zeros((nf, self.state.dim))
         self._kept = None           # (matrix, corrector pair coefficients) of the last solve
 
     def invalidate(self):
@@ -243,7 +243,7 @@ class IPC2Scheme(BalancedScheme):
         # it is a projection of the given field, not a time step)
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
         op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
                     sign=-1.0)

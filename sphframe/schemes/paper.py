@@ -53,13 +53,13 @@ class PaperScheme(Scheme):
     def attach(self, model):
         super().attach(model)
         nf = self.state.n_fluid
-        self._vold = np.zeros((nf, 2))
-        self._xold = np.zeros((nf, 2))
+        self._vold = np.zeros((nf, self.state.dim))
+        self._xold = np.zeros((nf, self.state.dim))
         self._div = np.zeros(nf)
-        self._grad = np.zeros((nf, 2, 2))
+        self._grad = np.zeros((nf, self.state.dim, self.state.dim))
         self._rho_star = np.zeros(nf)
         self._row = np.zeros(nf)
-        self._ap = np.zeros((nf, 2))
+        self._ap = np.zeros((nf, self.state.dim))
         self._ones = np.empty(0)
         self._pair = np.empty(0)
         self.ppe = AMGSolver("pressure", rtol=self.scene.meta.get("ppe_rtol", 1e-8),
@@ -117,7 +117,7 @@ class PaperScheme(Scheme):
         # eq. 21: row i of -V L2 (symmetric, L2 = 2 sum V F (p_i - p_j)) times
         # 4 / ((2 + tr a_i) rho*_i) is -V_i (1/rho*_i) (eq. 9 Laplacian)_i
         ones, pair = self._pairs(nb)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, v, nf, self._div)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=ones)
         row = self._row
         np.multiply(2.0 + st.quantity("moment_trace"), self._rho_star, out=row)
