@@ -321,11 +321,12 @@ def stepping_extra(sim) -> dict:
 
 
 def _registry():
+    from .abc_flow import ABCFlow
     from .bubble import BubbleBreakup, BubbleRise
     from .couette import Couette
     from .couette_drop import CouetteDrop
     from .ehd_drop import EHDDrop
-    from .hydrostatic import Hydrostatic
+    from .hydrostatic import Hydrostatic, Hydrostatic3D
     from .hysing import Hysing
     from .laplace import Laplace, LaplaceSweep, SquareDrop
     from .poiseuille import Poiseuille
@@ -333,7 +334,8 @@ def _registry():
 
     return {c.name: c for c in (Couette(), Poiseuille(), TaylorGreen(), Hydrostatic(),
                                 Laplace(), LaplaceSweep(), SquareDrop(), BubbleRise(),
-                                Hysing(), EHDDrop(), CouetteDrop(), BubbleBreakup())}
+                                Hysing(), EHDDrop(), CouetteDrop(), BubbleBreakup(),
+                                Hydrostatic3D(), ABCFlow())}
 
 
 def names() -> list[str]:

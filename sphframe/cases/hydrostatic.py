@@ -40,3 +40,23 @@ class Hydrostatic(Case):
         scale = self.rho * self.g * self.H
         return float(np.abs(err).max() / scale), 0.0, {
             "max_speed": vmax, "max_speed_over_sqrt_gH": vmax / np.sqrt(self.g * self.H)}
+
+
+class Hydrostatic3D(Hydrostatic):
+    """The closed box at rest in 3D: a cube with no-slip walls on all six sides, gravity
+    along -y; the pressure must be ``rho g (H - y)`` to round-off, as in 2D."""
+
+    name = "hydrostatic-3d"
+    description = "closed cube at rest under gravity (3D): p = rho g (H - y), no spurious flow"
+    default_nx = 10
+    min_nx = 8
+    resolutions = (10, 14, 20)
+
+    def scene(self, nx, **params):
+        from ..plugins import Gravity, Walls
+
+        return Scene(domain=Box(self.H, self.H, self.H), dx=self.H / nx,
+                     fluids=[Fluid("water", rho=self.rho, mu=self.mu)],
+                     physics=["viscosity", Gravity((0.0, -self.g, 0.0))],
+                     boundaries=[Walls()], pressure_reference="top", name=self.name,
+                     meta={"case": self.name, "nx": nx})
