@@ -76,15 +76,15 @@ import numpy as np
 from sphframe import operators as op
 from sphframe.boundary import Dirichlet
 from sphframe.geometry import SIDE_AXIS, sides_for
-
-#: the sides of the 2D domains the plugin supports (3D is refused: ``dimensions``)
-SIDES = sides_for(2)
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number
 from sphframe.state import FieldSpec
 
 from ._ehd_kernels import add_force_density, electric_acceleration, maxwell_stress, stress_force
+
+#: the sides of the 2D domains the plugin supports (3D is refused: ``dimensions``)
+SIDES = sides_for(2)
 
 MEANS = ("harmonic", "path", "arithmetic")
 #: the potential's mirror keeps a fluid particle at least this far (in dx) from an

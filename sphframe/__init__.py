@@ -4,7 +4,7 @@ Compose a :class:`Scene` from fluids, physics and boundaries, run it with
 :class:`Simulation`, analyse the history with xarray (:func:`open_history`).
 """
 
-from .geometry import Box, Circle, Ellipse, Shape
+from .geometry import Box, Circle, Cylinder, Ellipse, Ellipsoid, Shape, Sphere
 from .history import HistoryError, open_history
 from .hookspecs import hookimpl
 from .integrator import Simulation
@@ -21,7 +21,8 @@ except Exception:  # pragma: no cover
     __version__ = "unknown"
 
 __all__ = [
-    "Box", "Circle", "Ellipse", "Shape", "Fluid", "Scene", "Simulation", "FieldSpec",
+    "Box", "Circle", "Ellipse", "Sphere", "Ellipsoid", "Cylinder", "Shape", "Fluid", "Scene",
+    "Simulation", "FieldSpec",
     "Plugin", "hookimpl", "open_history", "HistoryError", "register_plugin", "known_plugins",
     "__version__",
 ]

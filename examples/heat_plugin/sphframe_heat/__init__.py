@@ -60,12 +60,12 @@ from sphframe import FieldSpec, Plugin, hookimpl
 from sphframe import operators as op
 from sphframe.boundary import CONDITIONS, INSULATED, Dirichlet, Neumann
 from sphframe.geometry import SIDE_AXIS, sides_for
-
-#: the sides of the 2D domains the plugin supports
-SIDES = sides_for(2)
 from sphframe.scene import check_flag, check_number
 
 from ._kernels import advance, buoyancy, phase_heat_flow
+
+#: the sides of the 2D domains the plugin supports
+SIDES = sides_for(2)
 
 __all__ = ["Heat"]
 

@@ -1,0 +1,321 @@
+"""Three dimensions: the same operators, neighbour search and plugins as in 2D, checked
+in both dimensions (kernel normalisation, polynomial reproduction, pair symmetry), the
+3D walls and periodicity, and the two 3D cases at low resolution."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import integrate
+
+from sphframe import Box, Cylinder, Ellipsoid, Fluid, Scene, Simulation, Sphere, cases
+from sphframe import operators as op
+from sphframe.build import build, lattice_volume
+from sphframe.kernel import SUPPORT, kernel_values, normalisation, w0
+from sphframe.plugins import Gravity, Periodic, Walls
+
+REQ = ("correction_all", "correction_fluid", "moment_trace")
+
+
+def box_model(dim, n=10, jitter=0.0, seed=1, boundaries=None):
+    """A closed box (walls on every side) of ``n`` particles across in ``dim``
+    dimensions, with the correction quantities; positions jittered by up to
+    ``jitter * dx``; returns ``(state, neighbour lists)`` at those positions."""
+    size = (1.0,) * dim
+    sc = Scene(domain=Box(size), dx=1.0 / n, fluids=[Fluid("f", rho=1.0, mu=1.0)],
+               physics=["viscosity"], boundaries=boundaries or [Walls()], shifting=False)
+    m = build(sc)
+    m.request(REQ)
+    st = m.state
+    if jitter:
+        rng = np.random.default_rng(seed)
+        st.x[: st.n_fluid] += rng.uniform(-jitter, jitter, (st.n_fluid, dim)) * st.dx
+    return st, m.geometry()
+
+
+def interior(st, supports=1.0):
+    """Fluid particles at least ``supports`` kernel supports from every wall."""
+    x = st.x[: st.n_fluid]
+    m = supports * SUPPORT * st.h
+    return np.all((x > m) & (x < 1.0 - m), axis=1)
+
+
+# ---- kernel --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_kernel_integrates_to_one(dim):
+    """int W dV = 1: the radial integral with the sphere's surface (2 pi r, 4 pi r^2),
+    and the lattice sum dx^d (W(0) + sum_j W_ij) on a full lattice (1 within the
+    quadrature error of the h = 1.6 dx lattice: 0.30 % in 2D as test_kernel measures,
+    0.22 % in 3D; bound 0.4 %)."""
+    h = 0.3
+    surface = (lambda r: 2 * math.pi * r) if dim == 2 else (lambda r: 4 * math.pi * r * r)
+    val, _ = integrate.quad(lambda r: kernel_values(np.array([r]), h, dim)[0][0] * surface(r),
+                            0.0, SUPPORT * h, points=[h], epsabs=1e-13)
+    assert val == pytest.approx(1.0, abs=1e-10)
+    dx = h / 1.6
+    assert dx**dim / lattice_volume(dx, h, dim) == pytest.approx(1.0, abs=4e-3)
+    assert w0(h, dim) == pytest.approx(normalisation(h, dim) * 2.0 / 3.0, rel=1e-15)
+
+
+def test_3d_normalisation_is_the_cubic_splines():
+    h = 0.7
+    assert normalisation(h, 3) == pytest.approx(3.0 / (2.0 * math.pi * h**3), rel=1e-15)
+    assert normalisation(h, 2) == 15.0 / (7.0 * math.pi * h * h)
+    with pytest.raises(ValueError, match="dim must be 2 or 3"):
+        normalisation(h, 4)
+
+
+# ---- neighbour lists -----------------------------------------------------------------
+
+def brute_pairs(x, nq, h, period):
+    """``(i, j, r_ij)`` of every pair within 2h by the O(N^2) search (minimum image on
+    axes with ``period > 0``), sorted by ``(i, j)``."""
+    d = x[:nq, None, :] - x[None, :, :]
+    for k, p in enumerate(period):
+        if p > 0:
+            d[..., k] -= p * np.round(d[..., k] / p)
+    r2 = (d * d).sum(axis=2)
+    r2[np.arange(nq), np.arange(nq)] = np.inf
+    i, j = np.nonzero(r2 < (SUPPORT * h) ** 2)
+    return i, j, d[i, j]
+
+
+@pytest.mark.parametrize("dim,periodic", [(2, False), (3, False), (3, True)])
+def test_neighbour_lists_equal_the_brute_force_search_and_are_symmetric(dim, periodic):
+    """Every pair within 2h (minimum image on periodic axes), each once, with r_ij, and
+    W, F the same seen from either end (r_ji = -r_ij)."""
+    bnd = [Periodic(*"xyz"[:dim])] if periodic else None
+    st, nb = box_model(dim, n=10, jitter=0.3, boundaries=bnd)
+    nf = st.n_fluid
+    bi, bj, br = brute_pairs(st.x.copy(), nf, st.h,
+                             np.full(dim, 1.0) if periodic else np.zeros(dim))
+    rows = np.repeat(np.arange(nf), np.diff(nb.offsets))
+    cols = nb.j.astype(np.int64)
+    order = np.lexsort((cols, rows))
+    np.testing.assert_array_equal(rows[order], bi)
+    np.testing.assert_array_equal(cols[order], bj)
+    r = np.column_stack([nb.rx, nb.ry] + ([nb.rz] if dim == 3 else []))
+    np.testing.assert_allclose(r[order], br, atol=1e-13)
+    # the partner of each fluid-fluid pair: (j, i) in the sorted lists
+    key = rows[order] * st.n + cols[order]
+    fluid = cols[order] < nf
+    partner = np.searchsorted(key, cols[order][fluid] * st.n + rows[order][fluid])
+    k, kk = order[fluid], order[partner]
+    np.testing.assert_array_equal(r[kk], -r[k])
+    np.testing.assert_array_equal(nb.w[kk], nb.w[k])
+    np.testing.assert_array_equal(nb.f[kk], nb.f[k])
+    if dim == 2:
+        assert nb.rz.shape == (0,)
+
+
+# ---- operators: polynomial reproduction ------------------------------------------------
+
+def linear(x, dim):
+    c = np.array([0.7, -1.3, 0.4])[:dim]
+    return 0.25 + x @ c, c
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("jitter", [0.0, 0.25])
+def test_corrected_gradient_reproduces_linear_fields_everywhere(dim, jitter):
+    """Eq. 7 with the fluid-only tensor is exact for a linear field at every fluid
+    particle, next to the walls too, on a jittered distribution; the divergence of a
+    linear vector field is its trace."""
+    st, nb = box_model(dim, jitter=jitter)
+    phi, c = linear(st.x, dim)
+    g = op.gradient(st, nb, phi)
+    assert g.shape == (st.n_fluid, dim)
+    np.testing.assert_allclose(g, np.broadcast_to(c, g.shape), atol=1e-10)
+    a = np.arange(1.0, dim * dim + 1).reshape(dim, dim) / 7.0
+    u = st.x @ a.T
+    np.testing.assert_allclose(op.divergence(st, nb, u, over="fluid"), np.trace(a),
+                               atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_laplacian_of_quadratics_on_a_lattice(dim):
+    """On the regular lattice away from walls the moment tensor is isotropic: every
+    Laplacian form reproduces a general quadratic (cross terms included) to round-off
+    with ``trace``, and within eq. 9's half-corrected bias with ``eq9``:
+    ``|4d / (d + tr a) * tr a / (2d) - 1| = |tr a - d| / (d + tr a)``."""
+    st, nb = box_model(dim, n=12)
+    xc = st.x - 0.5
+    hess = np.array([[2.0, 0.5, -0.3], [0.5, 4.0, 0.2], [-0.3, 0.2, 1.0]])[:dim, :dim]
+    phi = 0.5 * np.einsum("ik,kl,il->i", xc, hess, xc)
+    inner = interior(st)
+    tr_a = st.quantity("moment_trace")[inner]
+    lap_t = op.laplacian(st, nb, phi, norm="trace")[inner]
+    np.testing.assert_allclose(lap_t, np.trace(hess), rtol=1e-9)
+    lap_9 = op.laplacian(st, nb, phi, norm="eq9")[inner]
+    bias = np.abs(tr_a - dim) / (dim + tr_a)
+    np.testing.assert_allclose(np.abs(lap_9 / np.trace(hess) - 1.0), bias, atol=1e-9)
+    # the h = 1.6 dx lattice's moment trace is within 1 % of d
+    assert np.all(np.abs(tr_a - dim) < 0.01 * dim)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_shepard_and_number_density(dim):
+    """Shepard interpolation reproduces a constant everywhere and the number density of a
+    full lattice (walls complete the support) is the lattice's 1 / V."""
+    st, nb = box_model(dim)
+    nf = st.n_fluid
+    np.testing.assert_allclose(op.shepard(st, nb, np.full(st.n, 2.5)), 2.5, rtol=1e-14)
+    np.testing.assert_allclose(1.0 / st.vol[:nf], 1.0 / lattice_volume(st.dx, st.h, dim),
+                               rtol=1e-12)
+
+
+def test_3d_correction_tensor_inverts_the_moments():
+    """B_i a_i = I on a jittered 3D distribution (B from the 3x3 inverse)."""
+    st, nb = box_model(3, jitter=0.3)
+    b = st.quantity("correction_all")
+    nf = st.n_fluid
+    r = np.column_stack([nb.rx, nb.ry, nb.rz])
+    a = np.zeros((nf, 3, 3))
+    rows = np.repeat(np.arange(nf), np.diff(nb.offsets))
+    c = -st.vol[nb.j] * nb.f
+    np.add.at(a, rows, c[:, None, None] * r[:, :, None] * r[:, None, :])
+    np.testing.assert_allclose(np.einsum("ikl,ilm->ikm", b, a),
+                               np.broadcast_to(np.eye(3), a.shape), atol=1e-10)
+    np.testing.assert_allclose(st.quantity("moment_trace"), np.trace(a, axis1=1, axis2=2),
+                               rtol=1e-12)
+
+
+# ---- geometry, walls, periodicity ------------------------------------------------------
+
+def test_box_forms_and_3d_shapes():
+    assert Box(1.0, 2.0).dim == 2 and Box(1.0, 2.0, 3.0).dim == 3
+    assert Box((1.0, 2.0, 3.0)) == Box(1.0, 2.0, 3.0)
+    np.testing.assert_array_equal(Box(1, 2, 3, origin=(1, 0, 0)).hi, [2.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="Box depth must be a positive"):
+        Box(1.0, 1.0, -1.0)
+    with pytest.raises(ValueError, match="origin must be 3 finite numbers"):
+        Box(1.0, 1.0, 1.0, origin=(0.0, 0.0))
+    x = np.array([[0.5, 0.5, 0.5], [0.5, 0.5, 0.9], [0.9, 0.5, 0.5]])
+    np.testing.assert_array_equal(Sphere((0.5, 0.5, 0.5), 0.3).contains(x), [1, 0, 0])
+    np.testing.assert_array_equal(Ellipsoid((0.5, 0.5, 0.5), (0.5, 0.1, 0.1)).contains(x),
+                                  [1, 0, 1])
+    np.testing.assert_array_equal(Cylinder((0.5, 0.5, 0.5), 0.2, axis="z").contains(x),
+                                  [1, 1, 0])
+    np.testing.assert_array_equal(
+        (Cylinder((0.5, 0.5, 0.5), 0.2, "z", length=0.6) & ~Sphere((0.5, 0.5, 0.5), 0.1))
+        .contains(x), [0, 0, 0])
+
+
+def test_a_region_of_the_wrong_dimension_is_refused():
+    with pytest.raises(ValueError, match="region .* is a 3D shape in a 2D domain"):
+        Scene(domain=Box(1.0, 1.0), dx=0.1, boundaries=[Walls()],
+              fluids=[Fluid("a", rho=1.0), Fluid("b", rho=1.0,
+                                                 region=Sphere((0.5, 0.5, 0.5), 0.2))])
+
+
+def test_3d_walls_on_six_sides():
+    """Four layers behind each of the six sides (edges and corners filled), each particle
+    owned by the side it lies deepest behind, with that side's inward normal; the fluid
+    next to a wall has a complete support (psi of the full lattice)."""
+    st, nb = box_model(3, n=8)
+    n, layers = 8, 4
+    assert st.n_boundary == (n + 2 * layers) ** 3 - n**3
+    nf = st.n_fluid
+    normal = st["wall_normal"][nf:]
+    xb = st.x[nf:]
+    for axis in range(3):
+        lo = xb[:, axis] < 0
+        hi = xb[:, axis] > 1
+        deepest_lo = lo & np.all(-xb[:, axis:axis + 1] >= np.maximum(
+            -xb, xb - 1) - 1e-12, axis=1)
+        assert np.all(normal[deepest_lo & (normal[:, axis] != 0), axis] == 1.0)
+        assert np.any(normal[lo, axis] == 1.0) and np.any(normal[hi, axis] == -1.0)
+    np.testing.assert_allclose(1.0 / st.vol[:nf], 1.0 / lattice_volume(st.dx, st.h, 3),
+                               rtol=1e-12)
+
+
+def test_sides_and_periodicity_in_3d():
+    fl = [Fluid("f", rho=1.0, mu=1.0)]
+    sc = Scene(domain=Box(1.0, 1.0, 1.0), dx=0.1, fluids=fl, physics=["viscosity"],
+               boundaries=[Periodic("z"), Walls(left="no-slip", right="no-slip",
+                                               bottom="free-slip", top="no-slip")])
+    assert sc.side_kinds == {"left": "wall", "right": "wall", "bottom": "wall",
+                             "top": "wall", "back": "periodic", "front": "periodic"}
+    m = build(sc)
+    np.testing.assert_array_equal(m.space.period, [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match=r"no boundary condition on side\(s\) \['back', "
+                                         r"'front'\]"):
+        Scene(domain=Box(1.0, 1.0, 1.0), dx=0.1, fluids=fl,
+              boundaries=[Walls(left="no-slip", right="no-slip", bottom="no-slip",
+                                top="no-slip")])
+    with pytest.raises(ValueError, match="walls: claims side 'front'.* exists in 3D only"):
+        Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=fl,
+              boundaries=[Walls(left="no-slip", right="no-slip", bottom="no-slip",
+                                top="no-slip", front="no-slip")])
+
+
+@pytest.mark.parametrize("name", ["surface_tension", "ehd", "interface"])
+def test_2d_only_plugins_are_refused_in_3d_naming_the_plugin(name):
+    from sphframe.plugins import EHD
+
+    plugin = EHD(potential={"bottom": 0.0, "top": 1.0}) if name == "ehd" else name
+    with pytest.raises(ValueError, match=f"^{name}: 3D is not supported yet"):
+        Scene(domain=Box(1.0, 1.0, 1.0), dx=0.1,
+              fluids=[Fluid("f", rho=1.0, eps=1.0, sigma=1.0)], physics=[plugin],
+              boundaries=[Walls()])
+
+
+def test_gravity_takes_the_scene_dimension():
+    sc = Scene(domain=Box(1.0, 1.0, 1.0), dx=0.1, fluids=[Fluid("f", rho=1.0)],
+               physics=["gravity"], boundaries=[Walls()])
+    np.testing.assert_array_equal(sc.plugin("gravity").g, [0.0, -9.81, 0.0])
+    with pytest.raises(ValueError, match="gravity: g = .* has 2 components in a 3D scene"):
+        Scene(domain=Box(1.0, 1.0, 1.0), dx=0.1, fluids=[Fluid("f", rho=1.0)],
+              physics=[Gravity((0.0, -1.0))], boundaries=[Walls()])
+
+
+# ---- the 3D cases at low resolution ----------------------------------------------------
+
+def test_hydrostatic_3d_is_exact_to_round_off():
+    """A cube at rest under gravity keeps the hydrostatic pressure and no flow (1 s, the
+    case's own run, at the lowest resolution); the case's tolerance."""
+    c = cases.get("hydrostatic-3d")
+    res = c.validate(8, threads=1)
+    assert res.passed, res.to_dict()
+    assert res.value < 1e-6 and res.extra["max_speed_over_sqrt_gH"] < 1e-6
+
+
+def test_abc_flow_decays_at_the_rate_of_its_discrete_laplacian():
+    """The ABC flow at 12^3 to t = 0.5, without shifting: the kinetic energy decays at
+    ``2 nu lambda`` in the limit dt -> 0, where ``lambda`` is the discrete viscous
+    operator's Rayleigh quotient on the initial field (the continuum's 1 becomes the
+    kernel-smoothed value at 12 particles per wavelength, computed here, about 0.95).
+
+    The step is first order in dt (the projection's splitting), so the excess decay
+    rate halves with the Courant number: the runs at CFL 0.1 and 0.05 must show a ratio
+    of excesses in [1.6, 2.4] (first order) and their Richardson extrapolation
+    ``2 r(0.05) - r(0.1)`` must be within 2 % of ``2 nu lambda`` (what is left is the
+    second-order remainder and the particles' drift from the lattice). A 2D constant
+    kept in 3D (the viscous row factor ``4 / tr a`` instead of ``6 / tr a``: a third
+    off) or a missing z term fails it."""
+    from sphframe.cases import set_stepping
+
+    c = cases.get("abc-flow")
+    rates = {}
+    lam = None
+    for cfl in (0.1, 0.05):
+        sc = set_stepping(c.scene(12, shifting=False), cfl=cfl)
+        sim = Simulation(sc, threads=1)
+        if lam is None:
+            st = sim.state
+            nb = sim.model.current_geometry()
+            lap = op.laplacian(st, nb, st.v, coef=np.ones(nb.n_pairs))
+            v0 = st.v[: st.n_fluid]
+            lam = -float((lap * v0).sum() / (v0 * v0).sum())
+            assert 0.8 < lam < 1.0
+        ds = sim.run(t_end=0.5, output_every=0.125)
+        value, _, extra = c.evaluate(ds, sc)
+        assert value < 0.02
+        rates[cfl] = extra["ke_decay_rate"]
+    exact = 2 * 0.1 * lam
+    ratio = (rates[0.1] - exact) / (rates[0.05] - exact)
+    assert 1.6 <= ratio <= 2.4, rates
+    assert 2 * rates[0.05] - rates[0.1] == pytest.approx(exact, rel=0.02)
