@@ -21,7 +21,12 @@ Declared data. A plugin reads only what is declared:
 * boundary conditions of fields (``state.boundary(name)``), stated by the fields' owners in
   ``sph_boundary_conditions``;
 * the neighbour lists ``nbrs`` (CSR: ``offsets``, ``j``, and per pair ``rx``, ``ry``,
-  ``w`` = ``W_ij``, ``f`` = ``F_ij``; see :mod:`sphframe.neighbours`).
+  ``rz`` (3D; length 0 in 2D), ``w`` = ``W_ij``, ``f`` = ``F_ij``; see
+  :mod:`sphframe.neighbours`).
+
+Shapes are ``(n, dim)`` with ``dim = state.dim``, 2 or 3 (the scene's domain decides); a
+plugin lists the dimensions it supports in its ``dimensions`` attribute (2D only when it
+does not), and a scene of another dimension refuses it at construction.
 
 A plugin class (or instance) sets ``requires`` (fields of other plugins and core
 quantities it reads) and ``provides`` (fields it computes in ``sph_auxiliary`` for
