@@ -46,9 +46,9 @@ def _add_capped(dr, i, sx, sy, sz, cap):
 
 @nb.njit(parallel=True, cache=True)
 def shift_kernel(offsets, j, rx, ry, rz, coef, cap, dr):
-    """Xu's displacement; ``rz``: the z separations (length 0 in 2D)."""
+    """Xu's displacement; ``rz``: the z separations (``NO_Z`` in 2D: see sphframe.pairs)."""
     n = offsets.shape[0] - 1
-    three = rz.shape[0] > 0
+    three = rz.ndim == 1
     for i in nb.prange(n):
         sx = 0.0
         sy = 0.0
@@ -75,9 +75,9 @@ def shift_kernel(offsets, j, rx, ry, rz, coef, cap, dr):
 
 @nb.njit(parallel=True, cache=True)
 def fickian_kernel(offsets, j, rx, ry, rz, f, vol, v, coef, cap, dr):
-    """Lind's displacement; ``rz``: the z separations (length 0 in 2D)."""
+    """Lind's displacement; ``rz``: the z separations (``NO_Z`` in 2D: see sphframe.pairs)."""
     n = offsets.shape[0] - 1
-    three = rz.shape[0] > 0
+    three = rz.ndim == 1
     for i in nb.prange(n):
         gx = 0.0
         gy = 0.0

@@ -21,7 +21,7 @@ Declared data. A plugin reads only what is declared:
 * boundary conditions of fields (``state.boundary(name)``), stated by the fields' owners in
   ``sph_boundary_conditions``;
 * the neighbour lists ``nbrs`` (CSR: ``offsets``, ``j``, and per pair ``rx``, ``ry``,
-  ``rz`` (3D; length 0 in 2D), ``w`` = ``W_ij``, ``f`` = ``F_ij``; see
+  ``rz`` (3D; an empty 2D array in 2D), ``w`` = ``W_ij``, ``f`` = ``F_ij``; see
   :mod:`sphframe.neighbours`).
 
 Shapes are ``(n, dim)`` with ``dim = state.dim``, 2 or 3 (the scene's domain decides); a

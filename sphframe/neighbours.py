@@ -7,8 +7,9 @@ and ``F_ij = (dW/dr)/r``, so that every operator reads the pair once without rec
 the square root. Self pairs are not stored: ``W(0)`` is added where a sum needs it.
 
 The dimension is that of the positions (``x`` (n, 2) or (n, 3)); the same kernels serve
-both: a 2D search scans one layer of cells in z and stores no ``rz`` (``rz`` has length
-0; every pair kernel tests that once, outside its loops).
+both: a 2D search scans one layer of cells in z and stores no z separations (``rz`` is
+then :data:`sphframe.pairs.NO_Z`, an empty 2D array whose type makes every pair kernel
+compile a 2D version without z terms).
 
 Periodicity is a value (``Space.period``; zero on an open axis), never a branch in the
 physics kernels. A list that would exceed its capacity is regrown, never truncated.
@@ -35,9 +36,7 @@ import numba as nb
 import numpy as np
 
 from .kernel import SUPPORT, normalisation, w_and_f_scaled
-
-#: the per-pair z separation in 2D (a length-0 array: the kernels test its length)
-NO_Z = np.empty(0)
+from .pairs import NO_Z  # noqa: F401  (``rz`` in 2D; re-exported)
 
 
 @dataclass
@@ -190,14 +189,14 @@ def _compact_candidates(count, cap, nbr, offsets, out):
 def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_out, ry_out,
             rz_out, w_out, f_out, chunk_count):
     """Pairs within ``2h`` among the candidates, with ``r_ij`` (minimum image), ``W``, ``F``
-    (kernel normalisation ``a``); ``rz_out`` is written in 3D only.
+    (kernel normalisation ``a``); ``rz_out`` is written in 3D only (:data:`NO_Z` in 2D).
 
     Rows are split into contiguous chunks; chunk ``c`` writes its pairs one after another
     from slot ``cand_off[chunk_start[c]]`` and reports how many in ``chunk_count[c]``.
     ``offsets`` are relative to the same origin (the caller closes the gaps between
     chunks). Positions must lie in the periodic box, so one period corrects a separation.
     """
-    three = x.shape[1] == 3
+    three = rz_out.ndim == 1
     r2max = (SUPPORT * h) ** 2
     px = period[0]
     py = period[1]
@@ -279,8 +278,8 @@ class Neighbours:
     """CSR neighbour lists of the fluid particles with pair geometry.
 
     Attributes after :meth:`build` or :meth:`update`: ``offsets`` (n_query + 1), ``j``,
-    ``rx``, ``ry``, ``rz`` (3D; length 0 in 2D), ``w``, ``f`` (one entry per pair within
-    ``2h``); ``dim`` is the space's dimension. ``skin`` (m, >= 0)
+    ``rx``, ``ry``, ``rz`` (3D; ``NO_Z``, an empty 2D array, in 2D), ``w``, ``f`` (one
+    entry per pair within ``2h``); ``dim`` is the space's dimension. ``skin`` (m, >= 0)
     widens the candidate search so that :meth:`update` can skip it while particles move
     less than ``skin / 2``. Buffers are kept between builds and grown only when needed.
     """

@@ -43,6 +43,7 @@ import numpy as np
 
 from . import pairs
 from .pairs import (
+    NO_Z,
     NONE,
     NONE_2D,
     NONE_3D,
@@ -63,7 +64,7 @@ NORMS = {"pair": pairs.NORM_PAIR, "trace": pairs.NORM_TRACE, "eq9": pairs.NORM_E
 _OVER = {"fluid": "correction_fluid", "all": "correction_all"}
 
 
-def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, rz=NONE):
+def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_all, rz=NO_Z):
     """All three correction quantities at once (``B`` over all and over fluid neighbours,
     ``tr a``): the low-level kernel :func:`sphframe.pairs.correction` with everything
     asked for (3D: ``rz`` per pair and (n, 3, 3) tensors)."""

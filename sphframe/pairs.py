@@ -8,9 +8,11 @@ x_j``, ``grad_i W_ij = F_ij r_ij`` with ``F = (dW/dr)/r < 0``, particle volume
 arrays (``m = 1`` for a scalar, viewed so by the callers); the kernels loop over the
 components outside the pair loop, so that each sum stays in a register.
 
-The same kernels serve 2D and 3D: ``rz`` has one entry per pair in 3D and length 0 in 2D,
-and each kernel takes the dimension from its arguments' shapes once, outside its loops
-(``three``), so that a 2D run executes the arithmetic it always did.
+The same kernels serve 2D and 3D, specialised by numba on the type of ``rz``: in 3D it
+holds one z separation per pair (a 1D array), in 2D it is :data:`NO_Z`, an empty *2D*
+array. Each kernel tests ``rz.ndim == 1`` (``three``); ``ndim`` is part of the array's
+type, so numba compiles one version per dimension and prunes the z terms from the 2D one,
+which then executes exactly the arithmetic (and the instructions) of the 2D-only code.
 
 Plugins call the wrappers of :mod:`sphframe.operators`; these kernels are the low-level
 layer (tests reach them directly with their own clouds).
@@ -134,10 +136,10 @@ def correction(offsets, j, rx, ry, rz, f, vol, n_fluid, b_all, b_fluid, tr_all, 
     """Inverse moment matrices ``B = (-sum_j V_j F_ij r_ij r_ij)^-1`` over all neighbours
     (``b_all``) and over fluid neighbours (``b_fluid``), and ``tr a_i`` of the all-neighbour
     moments (``tr_all``); only the parts asked for (``want_*``) are computed and written.
-    The dimension is that of the tensors (``b_all.shape[1]``, 2 or 3; the z moments are
-    summed in 3D only)."""
+    3D when ``rz`` holds the pairs' z separations (then the tensors are 3x3), 2D with
+    :data:`NO_Z`."""
     n = offsets.shape[0] - 1
-    three = b_all.shape[1] == 3
+    three = rz.ndim == 1
     need_all = want_all or want_trace
     for i in nb.prange(n):
         axx = 0.0
@@ -207,7 +209,7 @@ def gradient(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out
     n = offsets.shape[0] - 1
     m = u.shape[1]
     weighted = weight.shape[0] > 0
-    three = out.shape[2] == 3
+    three = rz.ndim == 1
     for i in nb.prange(n):
         for c in range(m):
             gx = 0.0
@@ -284,7 +286,7 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     has_grad = grad.shape[0] > 0
     has_row = row_coef.shape[0] > 0
     dim = x.shape[1]
-    three = dim == 3
+    three = rz.ndim == 1
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
         if has_div:
@@ -450,7 +452,7 @@ def interface_distance(offsets, j, rx, ry, rz, label, n_fluid, r_close, dist):
     ``dx / 16``.
     """
     n = offsets.shape[0] - 1
-    three = rz.shape[0] > 0
+    three = rz.ndim == 1
     rc2 = r_close * r_close
     # 1: owns a close pair across the interface; 2: another label within the support
     mark = np.zeros(n, dtype=np.int8)
@@ -511,6 +513,8 @@ def interface_distance(offsets, j, rx, ry, rz, label, n_fluid, r_close, dist):
         dist[i] = np.sqrt(best)
 
 
+#: ``rz`` in 2D: the type (a 2D array) tells the kernels to compile without z terms
+NO_Z = np.empty((0, 0))
 #: a length-0 array: "not given" for the optional array arguments of the kernels
 NONE = np.empty(0)
 NONE_KIND = np.empty(0, dtype=np.int8)

@@ -146,10 +146,10 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
     support, so doubling the wall flux makes ``dp/dn = rho (u* - u_wall).n / dt`` hold and
     a hydrostatic pressure is an exact discrete solution (the factor 2 is the ratio of the
     Laplacian's pair factor to the gradient's, the same in any dimension). ``rz``: the z
-    separations in 3D (length 0 in 2D).
+    separations in 3D (:data:`sphframe.pairs.NO_Z` in 2D).
     """
     n = offsets.shape[0] - 1
-    three = rz.shape[0] > 0
+    three = rz.ndim == 1
     for i in nb.prange(n):
         s = 0.0
         ux = u[i, 0]

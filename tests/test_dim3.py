@@ -108,7 +108,7 @@ def test_neighbour_lists_equal_the_brute_force_search_and_are_symmetric(dim, per
     np.testing.assert_array_equal(nb.w[kk], nb.w[k])
     np.testing.assert_array_equal(nb.f[kk], nb.f[k])
     if dim == 2:
-        assert nb.rz.shape == (0,)
+        assert nb.rz.shape == (0, 0)
 
 
 # ---- operators: polynomial reproduction ------------------------------------------------
