@@ -68,8 +68,10 @@ def _wrap(x, lo, period):
 
 
 @nb.njit(cache=True)
-def _cell_of(x, lo, inv, ncx, ncy, ncz, out):
-    three = x.shape[1] == 3
+def _cell_of(x, lo, inv, ncx, ncy, ncz, out, zmark=NO_Z):
+    """The cell of each particle (``zmark``: a 1D array in 3D, :data:`NO_Z` in 2D, the
+    marker the kernels specialise on)."""
+    three = zmark.ndim == 1
     for i in range(x.shape[0]):
         cx = int(math.floor((x[i, 0] - lo[0]) * inv[0]))
         cy = int(math.floor((x[i, 1] - lo[1]) * inv[1]))
@@ -98,14 +100,15 @@ def _counting_sort(cell, ncells, start, order):
 
 @nb.njit(parallel=True, cache=True)
 def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap, nbr,
-                count):
+                count, zmark):
     """Indices within ``sqrt(r2max)`` of each query particle, ``cap`` slots per row.
 
     The cells are scanned in a fixed order (layers, rows of cells, then particles in cell
     order; one layer in 2D); a neighbour cell reached across a periodic side carries the
-    image shift of its particles, so the distance test needs no rounding.
+    image shift of its particles, so the distance test needs no rounding. ``zmark``: a 1D
+    array in 3D, :data:`NO_Z` in 2D (numba compiles the 2D search without z code).
     """
-    three = x.shape[1] == 3
+    three = zmark.ndim == 1
     per_x = period[0] > 0.0
     per_y = period[1] > 0.0
     per_z = three and period[2] > 0.0
@@ -293,6 +296,8 @@ class Neighbours:
             cap = 48 if dim == 2 else 160
         self.h = float(h)
         self.kernel_a = normalisation(self.h, dim)
+        #: the type marker of the dimension for the search kernels
+        self._zmark = NO_Z if dim == 2 else np.empty(0)
         if not (skin >= 0.0 and math.isfinite(skin)):
             raise ValueError(f"Neighbours: skin must be a finite length >= 0, got {skin!r}")
         support = SUPPORT * self.h
@@ -326,7 +331,7 @@ class Neighbours:
 
     def cell_ids(self, x: np.ndarray) -> np.ndarray:
         out = np.empty(x.shape[0], dtype=np.int64)
-        _cell_of(x, self.space.lo, self.inv, self.ncx, self.ncy, self.ncz, out)
+        _cell_of(x, self.space.lo, self.inv, self.ncx, self.ncy, self.ncz, out, self._zmark)
         return out
 
     def sort_order(self, x: np.ndarray) -> np.ndarray:
@@ -361,7 +366,7 @@ class Neighbours:
             self._ensure(n_query)
             _candidates(x, n_query, start, order, self.space.lo, self.inv, self.ncx, self.ncy,
                         self.ncz, self.space.period, self.radius**2, self.cap, self._nbr,
-                        self.count)
+                        self.count, self._zmark)
             mx = int(self.count.max()) if n_query else 0
             if mx <= self.cap:
                 break
