@@ -319,3 +319,34 @@ def test_abc_flow_decays_at_the_rate_of_its_discrete_laplacian():
     ratio = (rates[0.1] - exact) / (rates[0.05] - exact)
     assert 1.6 <= ratio <= 2.4, rates
     assert 2 * rates[0.05] - rates[0.1] == pytest.approx(exact, rel=0.02)
+
+
+@pytest.mark.parametrize("scheme", ["balanced", "ipc2"])
+def test_every_projection_scheme_keeps_the_3d_hydrostatic_state(scheme):
+    """Both flux-form schemes balance gravity exactly in the cube (a few steps); the
+    2D constants (a divergence of two components, eq. 9's 2 + tr a) would not."""
+    sc = cases.get("hydrostatic-3d").scene(8)
+    sim = Simulation(sc, threads=1, scheme=scheme)
+    for _ in range(5):
+        sim.step()
+    st = sim.state
+    nf = st.n_fluid
+    y = st.x[:nf, 1]
+    pe = 1000.0 * 9.81 * (1.0 - y)
+    err = (st.p[:nf] - st.p[:nf].mean()) - (pe - pe.mean())
+    assert np.abs(err).max() / (1000.0 * 9.81) < 1e-6
+    assert np.abs(st.v[:nf]).max() < 1e-6
+
+
+def test_paper_scheme_3d_constants_match_its_2d_behaviour():
+    """The paper scheme (eq. 9 Laplacian, per-particle coefficients) is not exactly
+    balanced in a box, in 2D either; with its 3D constants (6 / (3 + tr a), a divergence
+    of three components) the cube's spurious speed after 5 steps is the square's within
+    10 % (0.0131 m/s both at 8 particles across); with the 2D ones it was 7 times it."""
+    speeds = []
+    for name in ("hydrostatic", "hydrostatic-3d"):
+        sim = Simulation(cases.get(name).scene(8), threads=1, scheme="paper")
+        for _ in range(5):
+            sim.step()
+        speeds.append(float(np.abs(sim.state.v[: sim.state.n_fluid]).max()))
+    assert speeds[1] == pytest.approx(speeds[0], rel=0.10)

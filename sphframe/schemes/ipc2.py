@@ -99,14 +99,17 @@ def ab2_shift(dr, dt, u_prev, c):
     where the rate reversed its direction since the last step (a particle the shifting
     pushes back and forth, where the extrapolation would double the swing): there the
     Euler displacement stays. Leaves ``u`` in ``u_prev``."""
+    dim = dr.shape[1]
     for i in range(dr.shape[0]):
-        ux = dr[i, 0] / dt
-        uy = dr[i, 1] / dt
-        if c > 0.0 and ux * u_prev[i, 0] + uy * u_prev[i, 1] > 0.0:
-            dr[i, 0] += c * (ux - u_prev[i, 0])
-            dr[i, 1] += c * (uy - u_prev[i, 1])
-        u_prev[i, 0] = ux
-        u_prev[i, 1] = uy
+        dot = 0.0
+        for k in range(dim):
+            dot += dr[i, k] / dt * u_prev[i, k]
+        forward = c > 0.0 and dot > 0.0
+        for k in range(dim):
+            u = dr[i, k] / dt
+            if forward:
+                dr[i, k] += c * (u - u_prev[i, k])
+            u_prev[i, k] = u
 
 
 class IPC2Scheme(BalancedScheme):

@@ -104,7 +104,10 @@ class PaperScheme(Scheme):
         v[:nf] += dt * acc
         # eq. 20 at x^n, corrected divergence over all neighbours
         op.gradient(st, nb, v, self._grad, over="all")
-        shrink = 1.0 - dt * (self._grad[:, 0, 0] + self._grad[:, 1, 1])
+        div = self._grad[:, 0, 0] + self._grad[:, 1, 1]
+        if st.dim == 3:
+            div += self._grad[:, 2, 2]
+        shrink = 1.0 - dt * div
         psi_star = m.psi * shrink
         np.multiply(st.rho[:nf], shrink, out=self._rho_star)
         # eq. 18
@@ -115,13 +118,14 @@ class PaperScheme(Scheme):
         nb = m.geometry(volumes=False)              # x* with the volumes of eq. 20
         sw.lap()
         # eq. 21: row i of -V L2 (symmetric, L2 = 2 sum V F (p_i - p_j)) times
-        # 4 / ((2 + tr a_i) rho*_i) is -V_i (1/rho*_i) (eq. 9 Laplacian)_i
+        # 2d / ((d + tr a_i) rho*_i) is -V_i (1/rho*_i) (eq. 9 Laplacian)_i (eq. 9's
+        # 4d / (d + tr a) over the pair form's 2; 4 / (2 + tr a) in 2D: pairs.row_factor)
         ones, pair = self._pairs(nb)
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, v, nf, self._div)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=ones)
         row = self._row
-        np.multiply(2.0 + st.quantity("moment_trace"), self._rho_star, out=row)
-        np.divide(4.0, row, out=row)
+        np.multiply(st.dim + st.quantity("moment_trace"), self._rho_star, out=row)
+        np.divide(2.0 * st.dim, row, out=row)
         scale_rows(a.indptr, a.data, row)
         rhs = -st.vol[:nf] * self._div / dt
         sw.lap("ppe_assemble")
