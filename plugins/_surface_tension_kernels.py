@@ -1,5 +1,9 @@
 """Colour function, interface normals, curvature and the CSF force (paper eq. 12-13); the
-colour, its gradient and the curvature's spreading are the public operators."""
+colour, its gradient and the curvature's spreading are the public operators.
+
+Vectors are ``(n, dim)``, 2D or 3D; the pair kernel :func:`curvature` specialises on the
+type of ``rz`` as the core's do (:mod:`sphframe.pairs`: a 1D array of z separations in 3D,
+``NO_Z`` in 2D)."""
 
 from __future__ import annotations
 
@@ -11,29 +15,95 @@ import numba as nb
 @nb.njit(parallel=True, cache=True)
 def unit_normals(grad, n_fluid, eps, normal, valid):
     """Unit normals ``grad C / |grad C|`` where ``|grad C| > eps``; ``valid`` marks them."""
+    dim = grad.shape[1]
     for i in nb.prange(n_fluid):
         ax = grad[i, 0]
         ay = grad[i, 1]
-        m = math.sqrt(ax * ax + ay * ay)
+        m2 = ax * ax + ay * ay
+        if dim == 3:
+            m2 += grad[i, 2] * grad[i, 2]
+        m = math.sqrt(m2)
         if m > eps:
-            normal[i, 0] = ax / m
-            normal[i, 1] = ay / m
+            for k in range(dim):
+                normal[i, k] = grad[i, k] / m
             valid[i] = 1
         else:
-            normal[i, 0] = 0.0
-            normal[i, 1] = 0.0
+            for k in range(dim):
+                normal[i, k] = 0.0
             valid[i] = 0
 
 
 @nb.njit(parallel=True, cache=True)
-def curvature(offsets, j, rx, ry, f, vol, normal, valid, n_fluid, kappa):
+def _curvature3(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa):
+    """:func:`curvature` in 3D: ``-sum_ab B_ab G_ab`` with ``G_ab = sum_j V_j F_ij
+    (n_ja - n_ia) r_b`` and ``B`` the inverse of the valid neighbours' 3x3 moment matrix
+    (the isotropic ``3 / tr M`` where it is near singular)."""
+    n = offsets.shape[0] - 1
+    for i in nb.prange(n):
+        if valid[i] == 0:
+            kappa[i] = 0.0
+            continue
+        gxx = gxy = gxz = gyx = gyy = gyz = gzx = gzy = gzz = 0.0
+        mxx = mxy = mxz = myy = myz = mzz = 0.0
+        nix = normal[i, 0]
+        niy = normal[i, 1]
+        niz = normal[i, 2]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid or valid[jj] == 0:
+                continue
+            c = vol[jj] * f[k]
+            x = rx[k]
+            y = ry[k]
+            z = rz[k]
+            du = c * (normal[jj, 0] - nix)
+            dv = c * (normal[jj, 1] - niy)
+            dw = c * (normal[jj, 2] - niz)
+            gxx += du * x
+            gxy += du * y
+            gxz += du * z
+            gyx += dv * x
+            gyy += dv * y
+            gyz += dv * z
+            gzx += dw * x
+            gzy += dw * y
+            gzz += dw * z
+            mxx -= c * x * x
+            mxy -= c * x * y
+            mxz -= c * x * z
+            myy -= c * y * y
+            myz -= c * y * z
+            mzz -= c * z * z
+        c00 = myy * mzz - myz * myz
+        c01 = mxz * myz - mxy * mzz
+        c02 = mxy * myz - mxz * myy
+        det = mxx * c00 + mxy * c01 + mxz * c02
+        tr = mxx + myy + mzz
+        if tr <= 0.0 or det <= 1e-6 * tr * tr * tr:
+            # too few aligned neighbours for a tensor: isotropic normalisation
+            kappa[i] = -(gxx + gyy + gzz) * 3.0 / tr if tr > 0.0 else 0.0
+            continue
+        inv = 1.0 / det
+        c11 = mxx * mzz - mxz * mxz
+        c12 = mxy * mxz - mxx * myz
+        c22 = mxx * myy - mxy * mxy
+        kappa[i] = -inv * (gxx * c00 + gyy * c11 + gzz * c22 + (gxy + gyx) * c01
+                           + (gxz + gzx) * c02 + (gyz + gzy) * c12)
+
+
+@nb.njit(parallel=True, cache=True)
+def curvature(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa):
     """``kappa = -div n`` from neighbours with reliable normals only.
 
     The divergence is corrected with the moment matrix of those neighbours, so it is exact
     for a linear normal field even where the band of valid normals truncates the support
-    (Morris 2000 restricts the sum the same way).
+    (Morris 2000 restricts the sum the same way). In 3D (``rz`` given) the moments and the
+    gradient are 3x3; ``-div n`` is the sum of the two principal curvatures.
     """
     n = offsets.shape[0] - 1
+    if rz.ndim == 1:
+        _curvature3(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa)
+        return
     for i in nb.prange(n):
         if valid[i] == 0:
             kappa[i] = 0.0
@@ -83,8 +153,15 @@ def normal_weights(grad, valid, n_fluid, out):
     their share of the force, so the integrated CSF force across the interface is the full
     ``gamma kappa``; the weighting also damps the fringe's curvature noise.
     """
+    three = grad.shape[1] == 3
     for i in nb.prange(n_fluid):
-        out[i] = math.sqrt(grad[i, 0] ** 2 + grad[i, 1] ** 2) if valid[i] != 0 else 0.0
+        if valid[i] == 0:
+            out[i] = 0.0
+            continue
+        m2 = grad[i, 0] ** 2 + grad[i, 1] ** 2
+        if three:
+            m2 += grad[i, 2] ** 2
+        out[i] = math.sqrt(m2)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -92,5 +169,5 @@ def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
     """``acc_i += gamma kappa_i grad C_i / rho_ref`` (eq. 12 with delta_s n = grad C)."""
     for i in nb.prange(n_query):
         s = gamma * kappa[i] / rho_ref[i]
-        acc[i, 0] += s * grad[i, 0]
-        acc[i, 1] += s * grad[i, 1]
+        for k in range(acc.shape[1]):
+            acc[i, k] += s * grad[i, k]

@@ -62,6 +62,7 @@ class SurfaceTension(Plugin):
     """CSF surface tension with coefficient ``gamma`` (N m-1, >= 0)."""
 
     name = "surface_tension"
+    dimensions = (2, 3)
     provides = ("colour", "colour_gradient", "normal", "curvature")
     requires = ("correction_fluid",)
 
@@ -90,9 +91,9 @@ class SurfaceTension(Plugin):
         return [
             FieldSpec("colour", (), long_name="smoothed colour function (eq. 13)", saved=True,
                       owner=self.name),
-            FieldSpec("colour_gradient", (2,), units="m-1", long_name="gradient of colour",
+            FieldSpec("colour_gradient", ("dim",), units="m-1", long_name="gradient of colour",
                       owner=self.name),
-            FieldSpec("normal", (2,), long_name="interface unit normal", owner=self.name),
+            FieldSpec("normal", ("dim",), long_name="interface unit normal", owner=self.name),
             FieldSpec("curvature", (), units="m-1", long_name="interface curvature",
                       saved=True, owner=self.name),
         ]
@@ -107,7 +108,7 @@ class SurfaceTension(Plugin):
         dispersed = scene.dispersed
         self._c = np.zeros(state.n)
         self._col_star = np.zeros(state.n)
-        self._grad_diag = np.zeros((state.n, 2))
+        self._grad_diag = np.zeros((state.n, state.dim))
         self._dispersed = dispersed
         self._valid = np.zeros(nf, dtype=np.int64)
         self._kraw = np.zeros(nf)
@@ -130,8 +131,8 @@ class SurfaceTension(Plugin):
         op.shepard(state, nbrs, self._c, col)
         grad = op.gradient(state, nbrs, col, state["colour_gradient"])
         unit_normals(grad, nf, self.normal_threshold / state.h, state["normal"], self._valid)
-        curvature(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.f, state.vol, state["normal"],
-                  self._valid, nf, self._kraw)
+        curvature(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+                  state["normal"], self._valid, nf, self._kraw)
         # spread over the band: the |grad C|-weighted mean of the reliable curvatures
         normal_weights(grad, self._valid, nf, self._weight)
         op.shepard(state, nbrs, self._kraw, state["curvature"], weights=self._weight)
@@ -160,9 +161,14 @@ class SurfaceTension(Plugin):
         col = self._col_star                        # scratch: colour of these positions
         op.shepard(state, nbrs, self._c, col)
         grad = op.gradient(state, nbrs, col, self._grad_diag)
-        length = float((state.vol[:nf] * np.hypot(grad[:, 0], grad[:, 1])).sum())
-        out = {"surface_energy": (self.gamma * length, "J m-1",
-                                  "gamma times the interface length, gamma sum V |grad C|")}
+        if state.dim == 2:
+            length = float((state.vol[:nf] * np.hypot(grad[:, 0], grad[:, 1])).sum())
+            unit, what = "J m-1", "length"
+        else:
+            length = float((state.vol[:nf] * np.sqrt((grad * grad).sum(axis=1))).sum())
+            unit, what = "J", "area"
+        out = {"surface_energy": (self.gamma * length, unit,
+                                  f"gamma times the interface {what}, gamma sum V |grad C|")}
         if self.gamma > 0:
             v = state.v[:nf]
             vmax = float(np.sqrt((v * v).sum(axis=1).max()))

@@ -350,3 +350,22 @@ def test_paper_scheme_3d_constants_match_its_2d_behaviour():
             sim.step()
         speeds.append(float(np.abs(sim.state.v[: sim.state.n_fluid]).max()))
     assert speeds[1] == pytest.approx(speeds[0], rel=0.10)
+
+
+def test_3d_history_has_three_spatial_components_and_restarts(tmp_path):
+    """The history of a 3D run: ``spatial`` = (x, y, z) on the vector fields; a restart
+    from it continues like the uninterrupted run, to the pressure solve's tolerance
+    (rtol 1e-8; the restart sets its AMG hierarchy up afresh), as in 2D."""
+    c = cases.get("abc-flow")
+    full = Simulation(c.scene(10), threads=1).run(0.5, 0.1, out=tmp_path / "full.nc")
+    assert full.position.dims == ("time", "particle", "spatial")
+    assert [str(s) for s in full.spatial.values] == ["x", "y", "z"]
+    assert full.velocity.shape[1:] == (1000, 3)
+    part = tmp_path / "part.nc"
+    Simulation(c.scene(10), threads=1).run(0.3, 0.1, out=part)
+    resumed = Simulation(c.scene(10), threads=1).restart(part)
+    assert resumed.state.t == pytest.approx(0.3)
+    ds = resumed.run(0.5, 0.1, out=part)
+    np.testing.assert_allclose(ds.time.values, full.time.values, atol=1e-12)
+    assert np.abs(ds.velocity.values[-1] - full.velocity.values[-1]).max() < 1e-8
+    assert np.abs(ds.position.values[-1] - full.position.values[-1]).max() < 1e-8

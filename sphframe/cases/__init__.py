@@ -328,14 +328,14 @@ def _registry():
     from .ehd_drop import EHDDrop
     from .hydrostatic import Hydrostatic, Hydrostatic3D
     from .hysing import Hysing
-    from .laplace import Laplace, LaplaceSweep, SquareDrop
+    from .laplace import Laplace, Laplace3D, LaplaceSweep, SquareDrop
     from .poiseuille import Poiseuille
     from .taylor_green import TaylorGreen
 
     return {c.name: c for c in (Couette(), Poiseuille(), TaylorGreen(), Hydrostatic(),
                                 Laplace(), LaplaceSweep(), SquareDrop(), BubbleRise(),
                                 Hysing(), EHDDrop(), CouetteDrop(), BubbleBreakup(),
-                                Hydrostatic3D(), ABCFlow())}
+                                Hydrostatic3D(), ABCFlow(), Laplace3D())}
 
 
 def names() -> list[str]:

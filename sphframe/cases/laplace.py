@@ -182,3 +182,94 @@ class SquareDrop(Case):
             "colour_area_change": float(ca[-1] / ca[0] - 1.0),
             "final_deformation": float((big[-1] - small[-1]) / (big[-1] + small[-1])),
             "initial_radius_cv": float(cv[0]), "final_radius_cv": float(cv[-1])}
+
+
+def drop_volume(x, phase, drop_phase, dx, domain):
+    """The volume of the particles of ``drop_phase`` at positions ``x`` (n_fluid, dim):
+    the sum of their ``1/psi`` from the fluid particles' number density (a drop away from
+    the walls: its particles' supports hold fluid only)."""
+    from ..kernel import smoothing_length, w0
+    from ..neighbours import Neighbours, Space
+    from ..operators import number_density
+
+    h = smoothing_length(dx)
+    dim = x.shape[1]
+    x = np.ascontiguousarray(x, dtype=float)
+    space = Space(lo=domain.lo - 4 * dx, hi=domain.hi + 4 * dx, period=np.zeros(dim))
+    nb = Neighbours(space, h).build(x, x.shape[0])
+    psi = np.empty(x.shape[0])
+    number_density(nb.offsets, nb.j, nb.w, w0(h, dim), psi)
+    return float((1.0 / psi[phase == drop_phase]).sum())
+
+
+class Laplace3D(Case):
+    """The Young-Laplace drop in 3D: a sphere of radius ``r`` in a closed cube of side
+    ``4 r`` (the 2D case's proportions and fluids), ``dp = 2 gamma / r``. ``nx`` is the
+    number of particles across the box (default 32: r = 8 dx). The jump is the mean
+    pressure inside ``r - 3h`` minus the mean outside ``r + 3h`` (as in 2D), averaged over
+    the last 30 % of 1.5 capillary times; the spurious capillary number
+    ``mu |v|max / gamma`` over the last five records and the drop's volume change (from
+    the particles' ``1/psi``) are reported."""
+
+    name = "laplace-3d"
+    description = "Young-Laplace drop in 3D: pressure jump against 2 gamma / r"
+    metric = "pressure jump dp (Pa)"
+    default_nx = 32
+    #: r - 3h must hold particles: r = nx dx / 4 > 4.8 dx
+    min_nx = 24
+    resolutions = (24, 32, 40)
+    params = {"gamma": Param(lo=0.0, lo_open=True, help="surface tension (N m-1)")}
+    r, rho, mu = 0.01, 1000.0, 0.1
+
+    def scene(self, nx, gamma=0.01, **params):
+        from ..geometry import Sphere
+        from ..plugins import SurfaceTension, Walls
+
+        r = self.r
+        side = 4.0 * r
+        return Scene(domain=Box(side, side, side), dx=side / nx,
+                     fluids=[Fluid("bulk", rho=self.rho, mu=self.mu),
+                             Fluid("drop", rho=self.rho, mu=self.mu,
+                                   region=Sphere((2 * r, 2 * r, 2 * r), r))],
+                     physics=["viscosity", SurfaceTension(gamma)], boundaries=[Walls()],
+                     volume_relaxation_time=drop_relaxation_time(self.rho, r, gamma, self.mu),
+                     name=self.name,
+                     meta={"case": self.name, "nx": nx, "r": r, "gamma": gamma,
+                           "rho": self.rho, "mu": self.mu})
+
+    def t_end(self, scene):
+        m = scene.meta
+        return 1.5 * capillary_time(m["rho"], m["r"], m["gamma"])
+
+    def output_every(self, scene):
+        return self.t_end(scene) / 20
+
+    def evaluate(self, ds, scene):
+        m = scene.meta
+        r, h = m["r"], scene.h
+        c = np.full(3, 2 * r)
+        phase = ds.phase.values
+        jumps = []
+        for k in range(ds.sizes["time"]):
+            x = ds.position.values[k]
+            p = ds.pressure.values[k]
+            d = np.sqrt(((x - c) ** 2).sum(axis=1))
+            jumps.append(float(p[d < r - 3 * h].mean() - p[d > r + 3 * h].mean()))
+        jumps = np.array(jumps)
+        n = max(2, int(round(0.3 * (len(jumps) - 1))))
+        w = jumps[-n:]
+        half = len(w) // 2
+        dp = float(w.mean())
+        drift = float(abs(w[half:].mean() - w[:half].mean()) / abs(dp))
+        ca = float(np.nanmax(ds["capillary_number"].values[-5:]))
+        v0 = drop_volume(ds.position.values[0], phase, 1, scene.dx, scene.domain)
+        v1 = drop_volume(ds.position.values[-1], phase, 1, scene.dx, scene.domain)
+        # the lattice drop's own radius: N dx^3 is not exactly 4/3 pi r^3
+        r_eff = float((3.0 * np.count_nonzero(phase == 1) * scene.dx**3 / (4 * np.pi))
+                      ** (1.0 / 3.0))
+        return dp, 2 * m["gamma"] / r, {
+            "dp_drift": drift, "capillary_number": ca, "volume_change": v1 / v0 - 1.0,
+            "lattice_radius": r_eff,
+            "rel_error_vs_lattice_radius": float(abs(dp - 2 * m["gamma"] / r_eff)
+                                                 / (2 * m["gamma"] / r_eff)),
+            "jump_by_time": jumps.tolist()}
