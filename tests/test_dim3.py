@@ -369,3 +369,50 @@ def test_3d_history_has_three_spatial_components_and_restarts(tmp_path):
     np.testing.assert_allclose(ds.time.values, full.time.values, atol=1e-12)
     assert np.abs(ds.velocity.values[-1] - full.velocity.values[-1]).max() < 1e-8
     assert np.abs(ds.position.values[-1] - full.position.values[-1]).max() < 1e-8
+
+
+def test_curvature_of_a_sphere():
+    """The 3D analogue of test_multiphase's circle: kappa r = 2 (the two principal
+    curvatures) where the force acts (|grad C|-weighted over the band), within the
+    circle's 3 % (here r = 9 dx, the circle's 12 dx); the band integrates to the
+    sphere's area (sum V |grad C| / (4 pi r^2) ~ 1; at r = 6 dx it falls 3.5 % short,
+    converging: 0.992 at 9 dx)."""
+    from sphframe import Sphere
+
+    r = 0.3
+    sc = Scene(domain=Box(1.0, 1.0, 1.0), dx=1 / 30,
+               fluids=[Fluid("b", rho=1.0, mu=0.1),
+                       Fluid("d", rho=1.0, mu=0.1, region=Sphere((0.5, 0.5, 0.5), r))],
+               physics=["viscosity", "surface_tension"], boundaries=[Walls()])
+    st = Simulation(sc, threads=1).state
+    nf = st.n_fluid
+    grad = st["colour_gradient"][:nf]
+    assert grad.shape == (nf, 3)
+    g = np.sqrt((grad * grad).sum(axis=1)) * st.vol[:nf]
+    k = st["curvature"][:nf]
+    assert (k * g).sum() / g.sum() * r / 2 == pytest.approx(1.0, abs=0.03)
+    assert g[k != 0].sum() / (4 * np.pi * r * r) == pytest.approx(1.0, abs=0.03)
+
+
+def test_small_3d_laplace_drop_holds_the_3d_jump():
+    """A sphere at rest (laplace-3d at its least resolution, r = 6 dx, 8 steps): the
+    pressure jump is the 3D Young-Laplace ``2 gamma / r`` within 10 % (the test tells
+    the 3D law from the 2D one, ``gamma / r``, half as large; convergence is the case's
+    own, judged at r = 8 dx with 2 %), it holds from step to step, and the flow stays a
+    spurious current (Ca = mu |v|max / gamma below 0.01)."""
+    c = cases.get("laplace-3d")
+    sc = c.scene(24)
+    sim = Simulation(sc, threads=1)
+    st = sim.state
+    nf = st.n_fluid
+    r, h = sc.meta["r"], sc.h
+    jumps = []
+    for _ in range(8):
+        sim.step()
+        d = np.sqrt(((st.x[:nf] - 2 * r) ** 2).sum(axis=1))
+        p = st.p[:nf]
+        jumps.append(p[d < r - 3 * h].mean() - p[d > r + 3 * h].mean())
+    assert jumps[-1] == pytest.approx(2 * sc.meta["gamma"] / r, rel=0.10)
+    assert abs(jumps[-1] - jumps[-4]) < 1e-3 * abs(jumps[-1])
+    ca = sc.meta["mu"] * np.sqrt((st.v[:nf] ** 2).sum(axis=1).max()) / sc.meta["gamma"]
+    assert ca < 0.01
