@@ -45,6 +45,9 @@ def xdmf_from_parts(parts, n, fields, out) -> str:
     lines = ['<?xml version="1.0" ?>', '<Xdmf Version="3.0">', "<Domain>",
              '<Grid Name="particles" GridType="Collection" CollectionType="Temporal">']
     record = 0
+    # the positions' components, those of the (always saved) velocity: 2 (XY) or 3 (XYZ)
+    dim = fields.get("velocity", 2)
+    geometry = "XYZ" if dim == 3 else "XY"
     for path, times in parts:
         ref = os.path.relpath(os.path.abspath(path), folder)
         nt = len(times)
@@ -53,8 +56,8 @@ def xdmf_from_parts(parts, n, fields, out) -> str:
             lines.append(f'<Time Value="{float(t)!r}"/>')
             lines.append(f'<Topology TopologyType="Polyvertex" NumberOfElements="{n}" '
                          f'NodesPerElement="1"/>')
-            lines.append('<Geometry GeometryType="XY">'
-                         + _slab(ref, "position", nt, n, 2, k) + "</Geometry>")
+            lines.append(f'<Geometry GeometryType="{geometry}">'
+                         + _slab(ref, "position", nt, n, dim, k) + "</Geometry>")
             lines.append('<Attribute Name="phase" AttributeType="Scalar" Center="Node">'
                          f'<DataItem Dimensions="{n}" NumberType="Int" Precision="4" '
                          f'Format="HDF">{escape(ref)}:/phase</DataItem></Attribute>')

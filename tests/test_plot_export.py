@@ -123,3 +123,26 @@ def test_accuracy_keeps_histories_and_reports_the_metric_value(tmp_path):
     assert all(abs(float(r["value"])) < 1e-6 for r in rows)    # hydrostatic error ~ 1e-9
     for nx in (10, 12):
         assert os.path.exists(f"{prefix}-nx{nx}.nc")
+
+
+def test_xdmf_of_a_3d_history_has_xyz_points(tmp_path):
+    """A 3D run's view: XYZ geometry of the three position components, and the z
+    component of each vector."""
+    pytest.importorskip("h5py")
+    import xarray as xr
+
+    path = tmp_path / "abc.nc"
+    assert main(["run", "abc-flow", "--nx", "10", "--t-end", "0.2", "--out", str(path),
+                 "--threads", "1", "--quiet"]) == 0
+    out = tmp_path / "abc.xdmf"
+    assert main(["export", str(path), "--xdmf", "--out", str(out)]) == 0
+    ds = xr.open_dataset(path)
+    for k, g in enumerate(ET.parse(out).getroot().findall("./Domain/Grid/Grid")):
+        geo = g.find("Geometry")
+        assert geo.get("GeometryType") == "XYZ"
+        np.testing.assert_array_equal(resolve_xdmf(geo.find("DataItem"), out.parent),
+                                      ds.position.values[k])
+        attrs = {a.get("Name"): a.find("DataItem") for a in g.findall("Attribute")}
+        np.testing.assert_array_equal(resolve_xdmf(attrs["velocity_z"], out.parent),
+                                      ds.velocity.values[k, :, 2])
+    ds.close()
