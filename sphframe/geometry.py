@@ -133,8 +133,20 @@ class Box(Shape):
         return self.lo, self.hi
 
 
+class _Ball(Shape):
+    """Points within ``radius`` of ``center``, in the center's dimension."""
+
+    def contains(self, x):
+        c = np.asarray(self.center, dtype=float)
+        return np.sum((x - c) ** 2, axis=1) <= self.radius**2
+
+    def bounds(self):
+        c = np.asarray(self.center, dtype=float)
+        return c - self.radius, c + self.radius
+
+
 @dataclass(frozen=True)
-class Circle(Shape):
+class Circle(_Ball):
     """Disc of ``radius`` around ``center`` (2D)."""
 
     center: tuple
@@ -144,14 +156,6 @@ class Circle(Shape):
     def __post_init__(self):
         if not (self.radius > 0 and math.isfinite(self.radius)):
             raise ValueError(f"Circle radius must be positive, got {self.radius!r}")
-
-    def contains(self, x):
-        c = np.asarray(self.center, dtype=float)
-        return np.sum((x - c) ** 2, axis=1) <= self.radius**2
-
-    def bounds(self):
-        c = np.asarray(self.center, dtype=float)
-        return c - self.radius, c + self.radius
 
 
 @dataclass(frozen=True)
@@ -183,7 +187,7 @@ class Ellipse(Shape):
 
 
 @dataclass(frozen=True)
-class Sphere(Shape):
+class Sphere(_Ball):
     """Ball of ``radius`` around ``center`` (3D)."""
 
     center: tuple
@@ -193,14 +197,6 @@ class Sphere(Shape):
     def __post_init__(self):
         object.__setattr__(self, "center", _vector("Sphere", "center", self.center, 3))
         _positive("Sphere", "radius", self.radius)
-
-    def contains(self, x):
-        c = np.asarray(self.center, dtype=float)
-        return np.sum((x - c) ** 2, axis=1) <= self.radius**2
-
-    def bounds(self):
-        c = np.asarray(self.center, dtype=float)
-        return c - self.radius, c + self.radius
 
 
 @dataclass(frozen=True)

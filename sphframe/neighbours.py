@@ -98,6 +98,18 @@ def _counting_sort(cell, ncells, start, order):
         fill[c] += 1
 
 
+@nb.njit(cache=True, inline="always")
+def _neighbour_cell(c, nc, periodic, period):
+    """``(cell, image shift, exists)`` of cell index ``c`` along an axis of ``nc`` cells:
+    past either end it wraps with the shift of one period on a periodic axis, and does
+    not exist on an open one."""
+    if c < 0:
+        return (c + nc, -period, True) if periodic else (c, 0.0, False)
+    if c >= nc:
+        return (c - nc, period, True) if periodic else (c, 0.0, False)
+    return c, 0.0, True
+
+
 @nb.njit(parallel=True, cache=True)
 def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap, nbr,
                 count, zmark):
@@ -125,41 +137,17 @@ def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
         iu = np.uint64(i)
         n = 0
         for dz in range(z0, z1):
-            nz = cz + dz
-            sz = 0.0
-            if nz < 0 or nz >= ncz:
-                if not per_z:
-                    continue
-                if nz < 0:
-                    nz += ncz
-                    sz = -period[2]
-                else:
-                    nz -= ncz
-                    sz = period[2]
+            nz, sz, ok = _neighbour_cell(cz + dz, ncz, per_z, period[2] if three else 0.0)
+            if not ok:
+                continue
             for dy in range(-1, 2):
-                ny = cy + dy
-                sy = 0.0
-                if ny < 0 or ny >= ncy:
-                    if not per_y:
-                        continue
-                    if ny < 0:
-                        ny += ncy
-                        sy = -period[1]
-                    else:
-                        ny -= ncy
-                        sy = period[1]
+                ny, sy, ok = _neighbour_cell(cy + dy, ncy, per_y, period[1])
+                if not ok:
+                    continue
                 for dxc in range(-1, 2):
-                    nx_ = cx + dxc
-                    sx = 0.0
-                    if nx_ < 0 or nx_ >= ncx:
-                        if not per_x:
-                            continue
-                        if nx_ < 0:
-                            nx_ += ncx
-                            sx = -period[0]
-                        else:
-                            nx_ -= ncx
-                            sx = period[0]
+                    nx_, sx, ok = _neighbour_cell(cx + dxc, ncx, per_x, period[0])
+                    if not ok:
+                        continue
                     c = (nz * ncy + ny) * ncx + nx_
                     s = np.uint64(start[c])
                     s1 = np.uint64(start[c + 1])
