@@ -176,6 +176,18 @@ def _compact_candidates(count, cap, nbr, offsets, out):
             out[o + k] = nbr[b + k]
 
 
+@nb.njit(cache=True, inline="always")
+def _min_image(d, period, half):
+    """The separation ``d`` along an axis of ``period`` (0: open) by the nearest image
+    (``half`` = period / 2; positions lie in the box, so one period corrects it)."""
+    if period > 0.0:
+        if d > half:
+            return d - period
+        if d < -half:
+            return d + period
+    return d
+
+
 @nb.njit(parallel=True, cache=True)
 def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_out, ry_out,
             rz_out, w_out, f_out, chunk_count):
@@ -210,27 +222,12 @@ def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_o
             k1 = np.uint64(cand_off[i + 1])
             while k < k1:
                 jj = cand_j[k]
-                rx = xi - x[jj, 0]
-                ry = yi - x[jj, 1]
-                if px > 0.0:
-                    if rx > hx:
-                        rx -= px
-                    elif rx < -hx:
-                        rx += px
-                if py > 0.0:
-                    if ry > hy:
-                        ry -= py
-                    elif ry < -hy:
-                        ry += py
+                rx = _min_image(xi - x[jj, 0], px, hx)
+                ry = _min_image(yi - x[jj, 1], py, hy)
                 r2 = rx * rx + ry * ry
                 rz = 0.0
                 if three:
-                    rz = zi - x[jj, 2]
-                    if pz > 0.0:
-                        if rz > hz:
-                            rz -= pz
-                        elif rz < -hz:
-                            rz += pz
+                    rz = _min_image(zi - x[jj, 2], pz, hz)
                     r2 += rz * rz
                 if r2 < r2max:
                     j_out[o] = jj
