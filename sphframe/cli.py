@@ -187,7 +187,7 @@ def cmd_plot(args):
 
     files = plot_history(args.history, times=args.time, field=args.field, out=args.out,
                          fmt=args.format, streamlines=args.streamlines, arrows=args.arrows,
-                         t_star=args.t_star)
+                         t_star=args.t_star, slice=args.slice)
     print("wrote " + ", ".join(files))
     return 0
 
@@ -314,6 +314,9 @@ def build_parser():
     s.add_argument("--arrows", default=None, help="draw arrows of this vector field")
     s.add_argument("--format", default="png", choices=["png", "pdf"])
     s.add_argument("--out", default=None, help="output file stem")
+    s.add_argument("--slice", default=None, metavar="AXIS=VALUE",
+                   help="3D histories: the plane the snapshots show, e.g. z=0.5 (m; default "
+                        "the mid-plane of z)")
     s.set_defaults(func=cmd_plot)
 
     s = sub.add_parser("watch", help="follow a running history: snapshot and diagnostics "

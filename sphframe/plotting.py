@@ -23,14 +23,57 @@ def _grid_step(ds, k, n):
     return float(np.ptp(ds["position"].values[k], axis=0).max()) / n
 
 
-def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour=True):
+def parse_slice(text):
+    """``"z=0.5"`` -> ``("z", 0.5)``: the plane of a 3D history's snapshot."""
+    axis, sep, value = str(text).partition("=")
+    try:
+        v = float(value)
+    except ValueError:
+        v = None
+    if not sep or axis.strip() not in ("x", "y", "z") or v is None or not np.isfinite(v):
+        raise ValueError(f"plot: slice must be AXIS=VALUE with AXIS x, y or z and a finite "
+                         f"position (m), e.g. z=0.5; got {text!r}")
+    return axis.strip(), v
+
+
+def _slab(ds, x, slice_):
+    """The particles of a 3D record within half a particle spacing of the plane
+    ``slice_`` (``(axis, position)``; None: the particle layer nearest the mid-plane of
+    z), the two in-plane axes and the plane's position: ``(mask, (a, b), position)``."""
+    axis, value = slice_ if slice_ is not None else ("z", None)
+    k = "xyz".index(axis)
+    if value is None:
+        # the particle layer nearest the mid-plane
+        mid = 0.5 * (x[:, k].min() + x[:, k].max())
+        value = float(x[np.argmin(np.abs(x[:, k] - mid)), k])
+    spacing = float(np.prod(np.ptp(x, axis=0)) / x.shape[0]) ** (1.0 / 3.0)
+    keep = np.abs(x[:, k] - value) <= 0.5 * spacing
+    if not keep.any():
+        raise ValueError(f"plot: the slice {axis}={value:g} holds no particle (positions span "
+                         f"[{x[:, k].min():g}, {x[:, k].max():g}] m along {axis})")
+    return keep, tuple(a for a in range(3) if a != k), value
+
+
+def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour=True,
+             slice=None):
     """Draw record ``k``: particles coloured by phase or by ``field``; the interface (the
     0.5 contour of the phase indicator, :func:`sphframe.analysis.interface`); optional
     streamlines of the velocity and arrows of a saved vector field (e.g.
-    ``"electric_field"``), both from :func:`sphframe.analysis.to_grid`."""
+    ``"electric_field"``), both from :func:`sphframe.analysis.to_grid`.
+
+    A 3D history is drawn as the slab of particles within half a spacing of a plane,
+    ``slice`` ``(axis, position)`` (default: the mid-plane of z), in that plane's axes;
+    its interface contour, streamlines and arrows are not drawn (2D only so far)."""
     import matplotlib.pyplot as plt
 
     from .analysis import interface, to_grid
+
+    three = ds.sizes.get("spatial", 2) == 3
+    if slice is not None and not three:
+        raise ValueError("plot: a slice needs a 3D history; this one is 2D")
+    if three and (streamlines or arrows):
+        raise ValueError("plot: streamlines and arrows are drawn for 2D histories only; a "
+                         "3D history is drawn as a slice of particles")
 
     per_particle = [v for v in ds.data_vars if "particle" in ds[v].dims]
     if field not in (None, "phase") and field not in per_particle:
@@ -42,24 +85,26 @@ def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour
                          f"fields: {vectors}")
     ax = ax or plt.gca()
     x = ds["position"].values[k]
+    keep, (a0, a1), pos = (_slab(ds, x, slice) if three
+                           else (np.ones(x.shape[0], dtype=bool), (0, 1), None))
     if field is None or field == "phase":
         c = ds["phase"].values
-        sc = ax.scatter(x[:, 0], x[:, 1], c=c, s=3, cmap="coolwarm", vmin=0,
+        sc = ax.scatter(x[keep, a0], x[keep, a1], c=c[keep], s=3, cmap="coolwarm", vmin=0,
                         vmax=max(1, int(c.max())))
         label = "phase"
     else:
         v = ds[field].values[k]
         if v.ndim == 2:
-            v = np.hypot(v[:, 0], v[:, 1])
+            v = np.hypot(v[:, 0], v[:, 1]) if v.shape[1] == 2 else np.sqrt((v * v).sum(1))
             label = f"|{field}|"
         else:
             label = field
-        sc = ax.scatter(x[:, 0], x[:, 1], c=v, s=3, cmap="viridis")
+        sc = ax.scatter(x[keep, a0], x[keep, a1], c=v[keep], s=3, cmap="viridis")
         units = ds[field].attrs.get("units", "")
         label += f" ({units})" if units and units != "1" else ""
     plt.colorbar(sc, ax=ax, label=label, shrink=0.8)
     tk = float(ds.time[k])
-    if contour and int(ds["phase"].values.max()) > 0:
+    if contour and not three and int(ds["phase"].values.max()) > 0:
         # the 0.5 contour of the phase indicator (sphframe.analysis.interface)
         for line in interface(ds, time=tk):
             ax.plot(line[:, 0], line[:, 1], color="red", linewidth=1.2)
@@ -84,9 +129,11 @@ def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour
     title = f"t = {tk:.4g} s"
     if unit:
         title += f"  (t* = {tk / unit:.3g})"
+    if three:
+        title += f", {slice[0] if slice is not None else 'z'} = {pos:.3g} m"
     ax.set_title(title)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel(f"{'xyz'[a0]} (m)")
+    ax.set_ylabel(f"{'xyz'[a1]} (m)")
     return ax
 
 
@@ -138,10 +185,14 @@ def rise_history(ds, length=None):
 
 
 def plot_history(path, times=None, field=None, out=None, fmt="png", streamlines=False,
-                 arrows=None, t_star=None) -> list[str]:
+                 arrows=None, t_star=None, slice=None) -> list[str]:
     """Write snapshot figures at the records nearest ``times`` (s) or the dimensionless
     ``t_star`` (default: first, middle, last), a diagnostics figure and, for bubble
-    histories, the rise figure; returns the written file names."""
+    histories, the rise figure; returns the written file names. ``slice``: the plane
+    ``"z=0.5"`` (or ``(axis, position)``) a 3D history's snapshots show (default: the
+    mid-plane of z)."""
+    if isinstance(slice, str):
+        slice = parse_slice(slice)
     import os
 
     import matplotlib
@@ -187,7 +238,8 @@ def plot_history(path, times=None, field=None, out=None, fmt="png", streamlines=
         height = 4.0 if aspect <= 1.2 else min(3.0 * aspect + 0.8, 9.0)
         fig, axes = plt.subplots(1, len(ks), figsize=(4.5 * len(ks), height), squeeze=False)
     for a, k in zip(axes[0], ks):
-        snapshot(ds, k, field=field, ax=a, streamlines=streamlines, arrows=arrows)
+        snapshot(ds, k, field=field, ax=a, streamlines=streamlines, arrows=arrows,
+                 slice=slice)
     fig.tight_layout()
     name = f"{stem}-snapshots.{fmt}"
     fig.savefig(name, dpi=110)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
 
@@ -146,3 +147,39 @@ def test_xdmf_of_a_3d_history_has_xyz_points(tmp_path):
         np.testing.assert_array_equal(resolve_xdmf(attrs["velocity_z"], out.parent),
                                       ds.velocity.values[k, :, 2])
     ds.close()
+
+
+def test_plot_of_a_3d_history_draws_a_slice(tmp_path, history, capsys):
+    """A 3D history's snapshots are a slab of particles around a plane (default the
+    z mid-plane, or --slice AXIS=VALUE); a bad plane, a slice of a 2D history and
+    streamlines in 3D fail with a message."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sphframe.history import open_history
+    from sphframe.plotting import _slab, snapshot
+
+    path = tmp_path / "abc.nc"
+    assert main(["run", "abc-flow", "--nx", "10", "--t-end", "0.1", "--out", str(path),
+                 "--threads", "1", "--quiet"]) == 0
+    assert main(["plot", str(path), "--slice", "y=3", "--field", "velocity", "--out",
+                 str(tmp_path / "s")]) == 0
+    assert (tmp_path / "s-snapshots.png").exists()
+    ds = open_history(path, load=True)
+    x = ds.position.values[0]
+    keep, axes, _ = _slab(ds, x, ("y", 3.0))
+    # one lattice layer of the 10^3 box (spacing 2 pi / 10): the 100 particles at y = 2.83
+    assert keep.sum() == 100 and axes == (0, 2)
+    keep, axes, z = _slab(ds, x, None)
+    assert keep.sum() == 100 and axes == (0, 1) and abs(z - math.pi) < 0.32
+    ax = snapshot(ds, 0)
+    assert ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    assert "z = " in ax.get_title()
+    assert main(["plot", str(path), "--slice", "w=1"]) == 2
+    assert "slice must be AXIS=VALUE" in capsys.readouterr().err
+    assert main(["plot", str(path), "--slice", "z=100"]) == 2
+    assert "holds no particle" in capsys.readouterr().err
+    assert main(["plot", str(path), "--streamlines"]) == 2
+    assert "2D histories only" in capsys.readouterr().err
+    assert main(["plot", str(history), "--slice", "z=0"]) == 2
+    assert "needs a 3D history" in capsys.readouterr().err
