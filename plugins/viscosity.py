@@ -9,7 +9,26 @@ which set a floor under the Poiseuille and Couette errors). At a wall the veloci
 condition (stated by the wall plugin: no-slip or free-slip, the wall's velocity) enters
 by the mirror through the wall plane, exact for a linear profile.
 
-Time-step limit ``0.125 h^2 rho_min / mu_max`` (paper section 4 and Morris et al. 1997).
+Where the viscosity varies, the rest of the stress, ``(grad v)^T . grad mu``, takes
+``grad mu`` from the pair viscosities of the Laplacian, ``2 B_i sum_j V_j (mu_ij - mu_i)
+F_ij r_ij`` (the corrected gradient with pair weights ``2 mu_i / (mu_i + mu_j)``): across
+an interface its integral is still the jump of ``mu``, but it lies on the viscous side,
+where the plain gradient put half of it on the side of the other fluid, whose own ``mu /
+rho`` is then exceeded by ``mu_heavy / rho_light`` (at rho 1000 / 1 and mu 10 / 0.1 that
+made the explicit step unstable at 25 times the viscous limit of the light fluid).
+
+Time-step limit: ``1 / max_i d_i`` with ``d_i`` the diagonal of the viscous Laplacian
+at particle ``i`` (:func:`sphframe.operators.laplacian_rate`: ``(4 / tr a_i) / rho_i
+sum_j V_j mu_ij |F_ij|``, wall mirrors included). The off-diagonal entries of a row sum to
+at most its diagonal, so by Gershgorin's theorem a forward-Euler viscous step is stable
+below it on any particle distribution, with each particle's own ``rho_i`` and the pairs'
+harmonic ``mu_ij``; on a lattice it is ``0.208 h^2 rho / mu``, against the lattice's true
+limit ``0.348 h^2 rho / mu`` and Morris et al.'s (1997) ``0.125 h^2 rho / mu``, which this
+plugin applied to ``min(rho) / max(mu)`` over all fluids (issue 17): at rho 1000 / 1, mu
+10 / 0.1 the step at dx = 1/40 is 2e-3 s instead of 2e-5 s. It is computed when the
+step is chosen, at the positions of the last force evaluation, and scaled by the
+scheme's ``explicit_diffusion`` (0.5 for ``ipc2``, whose viscous update is stable to half
+of Euler's ``dt |lambda|``).
 
 Energy budget: each step adds ``-dt m_i a_i . (v_i + v_i') / 2`` (the work of the viscous
 acceleration ``a_i`` at the mean of the velocity it was computed from and the velocity
@@ -29,7 +48,12 @@ from sphframe.plugin import Plugin
 from sphframe.scene import check_flag
 from sphframe.state import FieldSpec
 
-from ._viscosity_kernels import transpose_stress
+from ._viscosity_kernels import series_weights, transpose_stress
+
+
+def _geometry_key(nbrs):
+    """What identifies the lists' current geometry: each refresh counts one update."""
+    return (id(nbrs), nbrs.n_updates)
 
 
 class Viscosity(Plugin):
@@ -66,14 +90,17 @@ class Viscosity(Plugin):
                                     "since the start", owner=self.name)]
 
     @hookimpl
-    def sph_configure(self, scene, state):
+    def sph_configure(self, scene, state, scheme):
         mu = state["mu"]
         nf = state.n_fluid
         for k, fl in enumerate(scene.fluids):
             mu[:nf][state.phase[:nf] == k] = fl.mu
         self._varying = len({f.mu for f in scene.fluids}) > 1
-        self._limit = 0.125 * state.h**2 * min(f.rho for f in scene.fluids) / max(
-            f.mu for f in scene.fluids)
+        self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
+        self._rate = np.zeros(nf)
+        self._mu_dt = np.empty(0)
+        self._mu_key = None
+        self._w_mu = np.empty(0)
         dim = state.dim
         self._acc = np.zeros((nf, dim))
         self._acc_t = np.zeros((nf, dim))
@@ -91,13 +118,16 @@ class Viscosity(Plugin):
         self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
         mu = state["mu"]
         mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
+        self._mu_key = _geometry_key(nbrs)
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
                            divide=state.rho)
         acc += own
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
             gv = op.gradient(state, nbrs, state.v, self._grad_v)
-            gm = op.gradient(state, nbrs, mu, self._grad_mu)
+            self._w_mu = op.pair_buffer(self._w_mu, nbrs)
+            series_weights(nbrs.offsets, nbrs.j, mu, nf, self._w_mu)
+            gm = op.gradient(state, nbrs, mu, self._grad_mu, weights=self._w_mu[:nbrs.n_pairs])
             t = self._acc_t
             transpose_stress(gv, gm, state.rho, t)
             acc += t
@@ -127,6 +157,19 @@ class Viscosity(Plugin):
             "work)")}
 
     @hookimpl
-    def sph_dt_limit(self):
-        return (self._limit, "viscosity (0.125 h^2 rho/mu)",
+    def sph_dt_limit(self, state, nbrs):
+        # at the positions the step is chosen at (the forces' own after a force
+        # evaluation; after a restart, before one, the same positions' lists)
+        if self._mu_key == _geometry_key(nbrs):
+            mu_ij = self._mu_ij                 # the forces' own, same lists
+        else:
+            self._mu_dt = op.pair_buffer(self._mu_dt, nbrs)
+            mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_dt)
+        rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
+                                 divide=state.rho)
+        rmax = float(rate.max()) if state.n_fluid else 0.0
+        if not rmax > 0.0:
+            return None
+        return (self._stability / rmax,
+                "viscosity (1 / max of the viscous Laplacian's diagonal)",
                 "the viscous limit dominates; a lower viscosity or coarser dx relaxes it")
