@@ -72,15 +72,15 @@ import numpy as np
 
 from .. import operators as op
 from ..poisson import assemble, flux_divergence
-from ..state import FieldSpec
+from ..state import DIM, FieldSpec
 from .balanced import BalancedScheme
 from .base import Stopwatch
 
 TOTAL_ACCELERATION = FieldSpec(
-    "total_acceleration", (2,), units="m s-2", saved=True, owner="ipc2",
+    "total_acceleration", (DIM,), units="m s-2", saved=True, owner="ipc2",
     long_name="total acceleration at the end of the last step (forces and filtered pressure)")
 SHIFT_VELOCITY = FieldSpec(
-    "shift_velocity", (2,), units="m s-1", saved=True, owner="ipc2",
+    "shift_velocity", (DIM,), units="m s-1", saved=True, owner="ipc2",
     long_name="shifting displacement per unit time of the last step")
 PRESSURE_1 = FieldSpec("pressure_1", (), units="Pa", saved=True, owner="ipc2",
                        long_name="pressure one step back")
@@ -99,14 +99,17 @@ def ab2_shift(dr, dt, u_prev, c):
     where the rate reversed its direction since the last step (a particle the shifting
     pushes back and forth, where the extrapolation would double the swing): there the
     Euler displacement stays. Leaves ``u`` in ``u_prev``."""
+    dim = dr.shape[1]
     for i in range(dr.shape[0]):
-        ux = dr[i, 0] / dt
-        uy = dr[i, 1] / dt
-        if c > 0.0 and ux * u_prev[i, 0] + uy * u_prev[i, 1] > 0.0:
-            dr[i, 0] += c * (ux - u_prev[i, 0])
-            dr[i, 1] += c * (uy - u_prev[i, 1])
-        u_prev[i, 0] = ux
-        u_prev[i, 1] = uy
+        dot = 0.0
+        for k in range(dim):
+            dot += dr[i, k] / dt * u_prev[i, k]
+        forward = c > 0.0 and dot > 0.0
+        for k in range(dim):
+            u = dr[i, k] / dt
+            if forward:
+                dr[i, k] += c * (u - u_prev[i, k])
+            u_prev[i, k] = u
 
 
 class IPC2Scheme(BalancedScheme):
@@ -123,9 +126,9 @@ class IPC2Scheme(BalancedScheme):
     def attach(self, model):
         super().attach(model)
         nf = self.state.n_fluid
-        self._vhalf = np.zeros((nf, 2))
+        self._vhalf = np.zeros((nf, self.state.dim))
         self._pf = np.zeros(self.state.n)
-        self._apf = np.zeros((nf, 2))
+        self._apf = np.zeros((nf, self.state.dim))
         self._kept = None           # (matrix, corrector pair coefficients) of the last solve
 
     def invalidate(self):
@@ -251,7 +254,7 @@ class IPC2Scheme(BalancedScheme):
         # it is a projection of the given field, not a time step)
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.f, st.vol, st.v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
         op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
                     sign=-1.0)
