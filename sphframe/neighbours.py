@@ -313,6 +313,7 @@ class Neighbours:
         self.rz = NO_Z
         self._xref = None
         self._pair_size = 0
+        self._chunk_key = None
 
     def cell_ids(self, x: np.ndarray) -> np.ndarray:
         out = np.empty(x.shape[0], dtype=np.int64)
@@ -383,8 +384,11 @@ class Neighbours:
     def _refine(self, x: np.ndarray) -> None:
         nq = self.n_query
         nchunks = max(1, min(self.chunks or nb.get_num_threads(), nq // 256))
-        chunk_start = np.linspace(0, nq, nchunks + 1).astype(np.int64)
-        counts = np.empty(nchunks, dtype=np.int64)
+        if self._chunk_key != (nq, nchunks):        # the split changes with n or threads
+            self._chunk_key = (nq, nchunks)
+            self._chunk_start = np.linspace(0, nq, nchunks + 1).astype(np.int64)
+            self._counts = np.empty(nchunks, dtype=np.int64)
+        chunk_start, counts = self._chunk_start, self._counts
         off = self.offsets
         _refine(x, self.cand_offsets, self.cand_j, chunk_start, self.space.period, self.h,
                 self.kernel_a, off, self._j, self._rx, self._ry, self._rz, self._w, self._f,

@@ -139,8 +139,9 @@ def test_watch_without_display_writes_a_png_per_record_and_ends_with_the_run(
         assert proc.wait() == 0
     finally:
         proc.kill()
-    out = capsys.readouterr().out.splitlines()
-    assert rc == 0
+    cap = capsys.readouterr()
+    out = cap.out.splitlines()
+    assert rc == 0, cap.err
     assert out[-1] == f"run finished: 11 records in {path}"
     seen = [int(m.group(1)) for line in out if (m := re.match(r"record (\d+):", line))]
     assert len(seen) >= 3 and seen == sorted(set(seen)) and seen[-1] == 10, out

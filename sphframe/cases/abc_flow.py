@@ -39,7 +39,7 @@ class ABCFlow(Case):
     name = "abc-flow"
     description = "triply periodic ABC (Beltrami) flow, A = B = C = 1, nu = 0.1 (3D)"
     metric = "L1 velocity error at t_end"
-    default_nx = 16
+    default_nx = 32               # the resolution the issue states its tolerance at
     min_nx = 10
     resolutions = (16, 24, 32)
     rho, nu = 1.0, 0.1
