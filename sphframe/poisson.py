@@ -182,8 +182,37 @@ class SolveFailed(RuntimeError):
 
 # The sparse loops index with unsigned integers: numba then skips the negative-index
 # wraparound test on every access (measured: CSR product 0.39 -> 0.22 ms at 330k entries).
+#: the least number of rows a sparse loop of the solvers splits over threads (below it the
+#: threads' start costs more than they save); with one thread every loop is the serial one
+PAR_MIN = 4096
+
+
+@nb.njit(cache=True, inline="always")
+def _parallel(n, nt):
+    """Whether a solver loop over ``n`` rows runs on the ``nt`` threads (the count comes
+    from Python: ``numba.get_num_threads()`` inside jitted code would stop numba from
+    caching it)."""
+    return n >= PAR_MIN and nt > 1
+
+
+@nb.njit(parallel=True, cache=True)
+def _spmv_threads(ptr, idx, val, x, out):
+    one = np.uint64(1)
+    for i in nb.prange(ptr.shape[0] - 1):
+        s = 0.0
+        k = np.uint64(ptr[i])
+        k1 = np.uint64(ptr[i + 1])
+        while k < k1:
+            s += val[k] * x[np.uint64(idx[k])]
+            k += one
+        out[i] = s
+
+
 @nb.njit(cache=True)
-def _spmv(ptr, idx, val, x, out):
+def _spmv(ptr, idx, val, x, out, nt=1):
+    if _parallel(ptr.shape[0] - 1, nt):
+        _spmv_threads(ptr, idx, val, x, out)         # rows are independent: same bits
+        return
     one = np.uint64(1)
     for i in range(ptr.shape[0] - 1):
         s = 0.0
@@ -195,9 +224,43 @@ def _spmv(ptr, idx, val, x, out):
         out[i] = s
 
 
-@nb.njit(cache=True)
-def _gauss_seidel(ptr, idx, val, b, x, forward):
+@nb.njit(parallel=True, cache=True)
+def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk):
+    """One Gauss-Seidel sweep in ``nblk`` blocks of rows at once (hybrid Gauss-Seidel):
+    within a block the rows are swept in order with the block's new values, across blocks
+    the values of the sweep's start are read, so the result does not depend on which
+    thread runs first. The backward sweep is the forward one's transpose, block by block,
+    so the V-cycle stays symmetric (a CG preconditioner)."""
     n = ptr.shape[0] - 1
+    xold = x.copy()
+    one = np.uint64(1)
+    for blk in nb.prange(nblk):
+        lo = blk * n // nblk
+        hi = (blk + 1) * n // nblk
+        for t in range(hi - lo):
+            i = lo + t if forward else hi - 1 - t
+            s = b[i]
+            d = 0.0
+            k = np.uint64(ptr[i])
+            k1 = np.uint64(ptr[i + 1])
+            while k < k1:
+                j = idx[k]
+                if j == i:
+                    d += val[k]
+                elif j >= lo and j < hi:
+                    s -= val[k] * x[np.uint64(j)]
+                else:
+                    s -= val[k] * xold[np.uint64(j)]
+                k += one
+            x[i] = s / d if d != 0.0 else 0.0
+
+
+@nb.njit(cache=True)
+def _gauss_seidel(ptr, idx, val, b, x, forward, nt=1):
+    n = ptr.shape[0] - 1
+    if _parallel(n, nt):
+        _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nt)
+        return
     one = np.uint64(1)
     for t in range(n):
         i = t if forward else n - 1 - t
@@ -217,7 +280,7 @@ def _gauss_seidel(ptr, idx, val, b, x, forward):
 
 @nb.njit(cache=True)
 def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
-            cinv, xs, bs, ws):
+            cinv, xs, bs, ws, nt=1):
     """``z = M r``: one V-cycle, forward Gauss-Seidel down, backward up (symmetric)."""
     n0 = vo[1] - vo[0]
     for q in range(n0):
@@ -228,14 +291,14 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         x = xs[a0:a1]
         b = bs[a0:a1]
         x[:] = 0.0
-        _gauss_seidel(A[0], A[1], A[2], b, x, True)
+        _gauss_seidel(A[0], A[1], A[2], b, x, True, nt)
         w = ws[a0:a1]
-        _spmv(A[0], A[1], A[2], x, w)
+        _spmv(A[0], A[1], A[2], x, w, nt)
         for q in range(a1 - a0):
             w[q] = b[q] - w[q]
         R = (rp[rpo[lv]:rpo[lv] + vo[lv + 2] - a1 + 1], ri[rio[lv]:rio[lv + 1]],
              rv[rio[lv]:rio[lv + 1]])
-        _spmv(R[0], R[1], R[2], w, bs[a1:vo[lv + 2]])
+        _spmv(R[0], R[1], R[2], w, bs[a1:vo[lv + 2]], nt)
     c0, c1 = vo[nlev - 1], vo[nlev]
     nc = c1 - c0
     for q in range(nc):
@@ -247,20 +310,30 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         a0, a1 = vo[lv], vo[lv + 1]
         P = (pp[ppo[lv]:ppo[lv] + a1 - a0 + 1], pi[pio[lv]:pio[lv + 1]], pv[pio[lv]:pio[lv + 1]])
         w = ws[a0:a1]
-        _spmv(P[0], P[1], P[2], xs[a1:vo[lv + 2]], w)
+        _spmv(P[0], P[1], P[2], xs[a1:vo[lv + 2]], w, nt)
         x = xs[a0:a1]
         for q in range(a1 - a0):
             x[q] += w[q]
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
-        _gauss_seidel(A[0], A[1], A[2], bs[a0:a1], x, False)
+        _gauss_seidel(A[0], A[1], A[2], bs[a0:a1], x, False, nt)
     for q in range(n0):
         z[q] = xs[q]
 
 
+@nb.njit(parallel=True, cache=True)
+def _dot_threads(a, b):
+    s = 0.0
+    for i in nb.prange(a.shape[0]):
+        s += a[i] * b[i]
+    return s
+
+
 @nb.njit(cache=True)
-def _dot(a, b):
+def _dot(a, b, nt=1):
     # a plain loop, not BLAS: a threaded BLAS dot spins up its threads on every call
     # (40k unknowns: 231 ms per solve instead of 45 ms on a busy machine)
+    if _parallel(a.shape[0], nt):
+        return _dot_threads(a, b)
     s = 0.0
     for i in range(a.shape[0]):
         s += a[i] * b[i]
@@ -268,9 +341,9 @@ def _dot(a, b):
 
 
 @nb.njit(cache=True)
-def _residual(ptr, idx, val, b, x, r):
+def _residual(ptr, idx, val, b, x, r, nt=1):
     """``r = b - A x``; returns ``|b|``."""
-    _spmv(ptr, idx, val, x, r)
+    _spmv(ptr, idx, val, x, r, nt)
     bn = 0.0
     for i in range(b.shape[0]):
         r[i] = b[i] - r[i]
@@ -279,33 +352,33 @@ def _residual(ptr, idx, val, b, x, r):
 
 
 @nb.njit(cache=True)
-def _precondition(r, z, h):
+def _precondition(r, z, h, nt=1):
     """``z = M^-1 r``: one V-cycle of the flattened hierarchy ``h`` (:func:`_flatten`)."""
     nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
         ws = h
     _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
-            cinv, xs, bs, ws)
+            cinv, xs, bs, ws, nt)
 
 
 @nb.njit(cache=True)
-def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
+def _pcg(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
     """Preconditioned CG on ``A x = b`` (``A`` CSR) from the guess in ``x`` (updated in
     place); stops at ``|r| <= rtol |b|``. Returns (iterations, true relative residual)."""
     n = b.shape[0]
     r = np.empty(n)
     z = np.empty(n)
     q = np.empty(n)
-    bn = _residual(ptr, idx, val, b, x, r)
+    bn = _residual(ptr, idx, val, b, x, r, nt)
     tol = rtol * bn
-    rn = np.sqrt(_dot(r, r))
+    rn = np.sqrt(_dot(r, r, nt))
     it = 0
     if rn > tol:
-        _precondition(r, z, h)
+        _precondition(r, z, h, nt)
         p = z.copy()
-        rz = _dot(r, z)
+        rz = _dot(r, z, nt)
         while it < maxiter:
-            _spmv(ptr, idx, val, p, q)
-            pq = _dot(p, q)
+            _spmv(ptr, idx, val, p, q, nt)
+            pq = _dot(p, q, nt)
             if not (pq > 0.0):
                 break                       # not positive definite (or breakdown)
             alpha = rz / pq
@@ -313,32 +386,32 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h):
                 x[i] += alpha * p[i]
                 r[i] -= alpha * q[i]
             it += 1
-            rn = np.sqrt(_dot(r, r))
+            rn = np.sqrt(_dot(r, r, nt))
             if rn <= tol or not np.isfinite(rn):
                 break
-            _precondition(r, z, h)
-            rz_new = _dot(r, z)
+            _precondition(r, z, h, nt)
+            rz_new = _dot(r, z, nt)
             if not (rz > 0.0 and np.isfinite(rz_new)):
                 break                       # the preconditioner broke down
             beta = rz_new / rz
             rz = rz_new
             for i in range(n):
                 p[i] = z[i] + beta * p[i]
-    _residual(ptr, idx, val, b, x, q)
-    return it, np.sqrt(_dot(q, q)) / bn
+    _residual(ptr, idx, val, b, x, q, nt)
+    return it, np.sqrt(_dot(q, q, nt)) / bn
 
 
 @nb.njit(cache=True)
-def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h):
+def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
     """BiCGSTAB (van der Vorst 1992) on ``A x = b`` with the V-cycle as right
     preconditioner, for non-symmetric matrices; from the guess in ``x`` (updated in
     place), stops at ``|r| <= rtol |b|``. An iteration costs two V-cycles and two
     products. Returns (iterations, true relative residual)."""
     n = b.shape[0]
     r = np.empty(n)
-    bn = _residual(ptr, idx, val, b, x, r)
+    bn = _residual(ptr, idx, val, b, x, r, nt)
     tol = rtol * bn
-    rn = np.sqrt(_dot(r, r))
+    rn = np.sqrt(_dot(r, r, nt))
     it = 0
     if rn > tol:
         r0 = r.copy()
@@ -352,39 +425,39 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h):
         alpha = 1.0
         omega = 1.0
         while it < maxiter:
-            rho = _dot(r0, r)
+            rho = _dot(r0, r, nt)
             if rho == 0.0 or omega == 0.0:
                 break                                   # breakdown
             beta = (rho / rho_old) * (alpha / omega)
             for i in range(n):
                 p[i] = r[i] + beta * (p[i] - omega * v[i])
-            _precondition(p, ph, h)
-            _spmv(ptr, idx, val, ph, v)
-            rv0 = _dot(r0, v)
+            _precondition(p, ph, h, nt)
+            _spmv(ptr, idx, val, ph, v, nt)
+            rv0 = _dot(r0, v, nt)
             if rv0 == 0.0:
                 break
             alpha = rho / rv0
             for i in range(n):
                 s[i] = r[i] - alpha * v[i]
             it += 1
-            sn = np.sqrt(_dot(s, s))
+            sn = np.sqrt(_dot(s, s, nt))
             if sn <= tol or not np.isfinite(sn):
                 for i in range(n):
                     x[i] += alpha * ph[i]
                 break
-            _precondition(s, sh, h)
-            _spmv(ptr, idx, val, sh, t)
-            tt = _dot(t, t)
-            omega = _dot(t, s) / tt if tt > 0.0 else 0.0
+            _precondition(s, sh, h, nt)
+            _spmv(ptr, idx, val, sh, t, nt)
+            tt = _dot(t, t, nt)
+            omega = _dot(t, s, nt) / tt if tt > 0.0 else 0.0
             for i in range(n):
                 x[i] += alpha * ph[i] + omega * sh[i]
                 r[i] = s[i] - omega * t[i]
-            rn = np.sqrt(_dot(r, r))
+            rn = np.sqrt(_dot(r, r, nt))
             if rn <= tol or not np.isfinite(rn):
                 break
             rho_old = rho
-    _residual(ptr, idx, val, b, x, r)
-    return it, np.sqrt(_dot(r, r)) / bn
+    _residual(ptr, idx, val, b, x, r, nt)
+    return it, np.sqrt(_dot(r, r, nt)) / bn
 
 
 @nb.njit(cache=True)
@@ -662,7 +735,7 @@ class AMGSolver:
         krylov = _pcg if self.method == "cg" else _pbicgstab
         it, res = krylov(a.indptr, a.indices, np.asarray(a.data, dtype=float),
                          np.ascontiguousarray(b, dtype=float),
-                         x, self.rtol, self.maxiter, self.m)
+                         x, self.rtol, self.maxiter, self.m, nb.get_num_threads())
         self.stats["solve_s"] += time.perf_counter() - t0
         return x, int(it), float(res)
 

@@ -295,3 +295,34 @@ def test_hierarchy_decisions_do_not_depend_on_the_clock(make_cloud, monkeypatch)
                                                            st_fast["rebuilds"])
     assert st_slow["iterations"] == st_fast["iterations"]
     assert np.array_equal(x_slow, x_fast)
+
+
+def test_threaded_solve_converges_like_the_serial_one():
+    """Above PAR_MIN rows and with two threads the V-cycle smooths in blocks (hybrid
+    Gauss-Seidel, deterministic for a thread count) and the products and dots run on the
+    threads: the solve reaches the same tolerance in about as many iterations and agrees
+    with the one-thread solve to the tolerance; with one thread it is the serial code."""
+    import numba
+
+    from sphframe.poisson import PAR_MIN
+
+    m = 90                                           # 8100 unknowns > PAR_MIN
+    assert m * m > PAR_MIN
+    t = sp.diags([-1.0, 2.0, -1.0], [-1, 0, 1], shape=(m, m))
+    a = sp.csr_matrix(sp.kronsum(t, t))             # 2D Dirichlet Laplacian, SPD
+    x = np.linspace(0.0, 1.0, m * m)
+    rhs = a @ np.sin(3.0 * x) + 0.1
+    before = numba.get_num_threads()
+    out = {}
+    try:
+        for nt in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(nt)
+            s = AMGSolver(rtol=1e-10)
+            out[nt] = (s.solve(a, rhs), s.stats["last_iterations"])
+    finally:
+        numba.set_num_threads(before)
+    (x1, it1), (x2, it2) = out[1], out[max(out)]
+    for sol in (x1, x2):
+        assert np.linalg.norm(a @ sol - rhs) <= 1e-10 * np.linalg.norm(rhs) * 1.01
+    assert abs(it2 - it1) <= max(2, it1 // 5)
+    np.testing.assert_allclose(x2, x1, rtol=0, atol=1e-8 * np.abs(x1).max())
