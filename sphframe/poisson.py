@@ -195,17 +195,46 @@ def _parallel(n, nt):
     return n >= PAR_MIN and nt > 1
 
 
+@nb.njit(cache=True, inline="always")
+def _row_product(ptr, idx, val, x, i):
+    """Row ``i`` of ``A x``."""
+    one = np.uint64(1)
+    s = 0.0
+    k = np.uint64(ptr[i])
+    k1 = np.uint64(ptr[i + 1])
+    while k < k1:
+        s += val[k] * x[np.uint64(idx[k])]
+        k += one
+    return s
+
+
+@nb.njit(cache=True, inline="always")
+def _relax_row(ptr, idx, val, b, x, xold, i, lo, hi):
+    """Gauss-Seidel update of row ``i``: columns in ``[lo, hi)`` read ``x`` (the sweep's
+    new values), the others ``xold`` (its start)."""
+    one = np.uint64(1)
+    s = b[i]
+    d = 0.0
+    k = np.uint64(ptr[i])
+    k1 = np.uint64(ptr[i + 1])
+    base = np.uint64(lo)
+    width = np.uint64(hi - lo)
+    while k < k1:
+        j = idx[k]
+        if j == i:
+            d += val[k]
+        elif np.uint64(j) - base < width:           # one unsigned test for lo <= j < hi
+            s -= val[k] * x[np.uint64(j)]
+        else:
+            s -= val[k] * xold[np.uint64(j)]
+        k += one
+    x[i] = s / d if d != 0.0 else 0.0
+
+
 @nb.njit(parallel=True, cache=True)
 def _spmv_threads(ptr, idx, val, x, out):
-    one = np.uint64(1)
     for i in nb.prange(ptr.shape[0] - 1):
-        s = 0.0
-        k = np.uint64(ptr[i])
-        k1 = np.uint64(ptr[i + 1])
-        while k < k1:
-            s += val[k] * x[np.uint64(idx[k])]
-            k += one
-        out[i] = s
+        out[i] = _row_product(ptr, idx, val, x, i)
 
 
 @nb.njit(cache=True)
@@ -213,15 +242,8 @@ def _spmv(ptr, idx, val, x, out, nt=1):
     if _parallel(ptr.shape[0] - 1, nt):
         _spmv_threads(ptr, idx, val, x, out)         # rows are independent: same bits
         return
-    one = np.uint64(1)
     for i in range(ptr.shape[0] - 1):
-        s = 0.0
-        k = np.uint64(ptr[i])
-        k1 = np.uint64(ptr[i + 1])
-        while k < k1:
-            s += val[k] * x[np.uint64(idx[k])]
-            k += one
-        out[i] = s
+        out[i] = _row_product(ptr, idx, val, x, i)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -233,26 +255,11 @@ def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk):
     so the V-cycle stays symmetric (a CG preconditioner)."""
     n = ptr.shape[0] - 1
     xold = x.copy()
-    one = np.uint64(1)
     for blk in nb.prange(nblk):
         lo = blk * n // nblk
         hi = (blk + 1) * n // nblk
         for t in range(hi - lo):
-            i = lo + t if forward else hi - 1 - t
-            s = b[i]
-            d = 0.0
-            k = np.uint64(ptr[i])
-            k1 = np.uint64(ptr[i + 1])
-            while k < k1:
-                j = idx[k]
-                if j == i:
-                    d += val[k]
-                elif j >= lo and j < hi:
-                    s -= val[k] * x[np.uint64(j)]
-                else:
-                    s -= val[k] * xold[np.uint64(j)]
-                k += one
-            x[i] = s / d if d != 0.0 else 0.0
+            _relax_row(ptr, idx, val, b, x, xold, lo + t if forward else hi - 1 - t, lo, hi)
 
 
 @nb.njit(cache=True)
@@ -261,21 +268,8 @@ def _gauss_seidel(ptr, idx, val, b, x, forward, nt=1):
     if _parallel(n, nt):
         _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nt)
         return
-    one = np.uint64(1)
-    for t in range(n):
-        i = t if forward else n - 1 - t
-        s = b[i]
-        d = 0.0
-        k = np.uint64(ptr[i])
-        k1 = np.uint64(ptr[i + 1])
-        while k < k1:
-            j = idx[k]
-            if j == i:
-                d += val[k]
-            else:
-                s -= val[k] * x[np.uint64(j)]
-            k += one
-        x[i] = s / d if d != 0.0 else 0.0
+    for t in range(n):                  # one block: every column reads the new values
+        _relax_row(ptr, idx, val, b, x, x, t if forward else n - 1 - t, 0, n)
 
 
 @nb.njit(cache=True)
