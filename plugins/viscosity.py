@@ -98,7 +98,6 @@ class Viscosity(Plugin):
         self._varying = len({f.mu for f in scene.fluids}) > 1
         self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
         self._rate = np.zeros(nf)
-        self._mu_dt = np.empty(0)
         self._mu_key = None
         self._w_mu = np.empty(0)
         dim = state.dim
@@ -160,11 +159,11 @@ class Viscosity(Plugin):
     def sph_dt_limit(self, state, nbrs):
         # at the positions the step is chosen at (the forces' own after a force
         # evaluation; after a restart, before one, the same positions' lists)
-        if self._mu_key == _geometry_key(nbrs):
-            mu_ij = self._mu_ij                 # the forces' own, same lists
-        else:
-            self._mu_dt = op.pair_buffer(self._mu_dt, nbrs)
-            mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_dt)
+        if self._mu_key != _geometry_key(nbrs):     # else the forces' own, same lists
+            self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
+            op.pair_mean(state, nbrs, state["mu"], self._mu_ij)
+            self._mu_key = _geometry_key(nbrs)
+        mu_ij = self._mu_ij
         rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
                                  divide=state.rho)
         rmax = float(rate.max()) if state.n_fluid else 0.0

@@ -247,14 +247,15 @@ def _spmv(ptr, idx, val, x, out, nt=1):
 
 
 @nb.njit(parallel=True, cache=True)
-def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk):
+def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk, xold):
     """One Gauss-Seidel sweep in ``nblk`` blocks of rows at once (hybrid Gauss-Seidel):
     within a block the rows are swept in order with the block's new values, across blocks
     the values of the sweep's start are read, so the result does not depend on which
     thread runs first. The backward sweep is the forward one's transpose, block by block,
-    so the V-cycle stays symmetric (a CG preconditioner)."""
+    so the V-cycle stays symmetric (a CG preconditioner). ``xold``: a work array of ``n``
+    entries, overwritten."""
     n = ptr.shape[0] - 1
-    xold = x.copy()
+    xold[:] = x
     for blk in nb.prange(nblk):
         lo = blk * n // nblk
         hi = (blk + 1) * n // nblk
@@ -263,10 +264,11 @@ def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk):
 
 
 @nb.njit(cache=True)
-def _gauss_seidel(ptr, idx, val, b, x, forward, nt=1):
+def _gauss_seidel(ptr, idx, val, b, x, forward, work, nt=1):
+    """One sweep on ``A x = b``; ``work`` (n entries) is scratch for the threaded sweep."""
     n = ptr.shape[0] - 1
     if _parallel(n, nt):
-        _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nt)
+        _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nt, work)
         return
     for t in range(n):                  # one block: every column reads the new values
         _relax_row(ptr, idx, val, b, x, x, t if forward else n - 1 - t, 0, n)
@@ -285,8 +287,8 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         x = xs[a0:a1]
         b = bs[a0:a1]
         x[:] = 0.0
-        _gauss_seidel(A[0], A[1], A[2], b, x, True, nt)
-        w = ws[a0:a1]
+        w = ws[a0:a1]                   # scratch of the sweep, then the residual
+        _gauss_seidel(A[0], A[1], A[2], b, x, True, w, nt)
         _spmv(A[0], A[1], A[2], x, w, nt)
         for q in range(a1 - a0):
             w[q] = b[q] - w[q]
@@ -309,7 +311,7 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         for q in range(a1 - a0):
             x[q] += w[q]
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
-        _gauss_seidel(A[0], A[1], A[2], bs[a0:a1], x, False, nt)
+        _gauss_seidel(A[0], A[1], A[2], bs[a0:a1], x, False, w, nt)   # w is free again
     for q in range(n0):
         z[q] = xs[q]
 

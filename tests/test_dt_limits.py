@@ -23,9 +23,9 @@ class Needs(Plugin):
 
 
 def _cloud(periodic, jitter, seed=3, nx=20):
-    """A unit box of two fluids (a disc of rho 1000 in rho 1; the caller sets mu), walls
-    with a no-slip velocity condition or periodic on both axes, positions jittered by
-    ``jitter`` dx."""
+    """A unit box of two fluids (a disc of rho 1000, mu 1 in rho 1, mu 0.01), walls with a
+    no-slip velocity condition or periodic on both axes, positions jittered by ``jitter``
+    dx."""
     bounds = [Periodic("x", "y")] if periodic else [Walls()]
     sim = Simulation(Scene(domain=Box(1.0, 1.0), dx=1.0 / nx, boundaries=bounds,
                            physics=["viscosity", Needs()], dt_max=1e-3,
