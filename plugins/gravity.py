@@ -1,7 +1,7 @@
 """``gravity``: a uniform body force (any vector), ``f = rho g``.
 
-Energy budget: the diagnostic ``gravitational_energy`` is ``-sum_i m_i g . x_i`` (J m-1,
-``m_i = rho_i V_i``), zero at the origin."""
+Energy budget: the diagnostic ``gravitational_energy`` is ``-sum_i m_i g . x_i`` (J m-1
+in 2D, J in 3D, ``m_i = rho_i V_i``), zero at the origin."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from sphframe.hookspecs import hookimpl
-from sphframe.plugin import Plugin
+from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_number
 
 
@@ -63,7 +63,8 @@ class Gravity(Plugin):
     def sph_diagnostics(self, state):
         nf = state.n_fluid
         m = state.rho[:nf] * state.vol[:nf]
-        return {"gravitational_energy": (float(-(m * (state.x[:nf] @ self.g)).sum()), "J m-1",
+        return {"gravitational_energy": (float(-(m * (state.x[:nf] @ self.g)).sum()),
+                                         extensive_unit("J", state.dim),
                                          "potential energy in the body force, -sum m g.x")}
 
     @hookimpl

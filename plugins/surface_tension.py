@@ -52,8 +52,8 @@ the mass of both sides; :func:`sphframe.timestep.interface_density`). It had ``r
 1/500 of that at density ratio 1000; the core's force limit ``0.25 sqrt(h / |a|)`` still
 bounds a particle's own capillary kick where the force is applied per particle.
 
-Energy budget: the diagnostic ``surface_energy`` is ``gamma sum_i V_i |grad C_i|`` (J m-1)
-with the colour and its gradient at the positions of the record: ``gamma`` times the
+Energy budget: the diagnostic ``surface_energy`` is ``gamma sum_i V_i |grad C_i|`` (J m-1 in 2D,
+J in 3D) with the colour and its gradient at the positions of the record: ``gamma`` times the
 interface length, as ``|grad C|`` integrates to one across the interface. The diagnostic
 ``capillary_number`` is ``mu_max |v|max / gamma`` (the spurious-current measure of a drop
 at rest).
@@ -68,7 +68,7 @@ import numpy as np
 from sphframe import diagnostics as dg
 from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
-from sphframe.plugin import Plugin
+from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_flag, check_number
 from sphframe.state import FieldSpec
 from sphframe.timestep import interface_density
@@ -192,13 +192,10 @@ class SurfaceTension(Plugin):
         col = self._col_star                        # scratch: colour of these positions
         op.shepard(state, nbrs, self._c, col)
         grad = op.gradient(state, nbrs, col, self._grad_diag)
-        if state.dim == 2:
-            length = float((state.vol[:nf] * np.hypot(grad[:, 0], grad[:, 1])).sum())
-            unit, what = "J m-1", "length"
-        else:
-            length = float((state.vol[:nf] * np.sqrt((grad * grad).sum(axis=1))).sum())
-            unit, what = "J", "area"
-        out = {"surface_energy": (self.gamma * length, unit,
+        # the interface length (2D) or area (3D), sum V |grad C|
+        length = float((state.vol[:nf] * np.sqrt((grad * grad).sum(axis=1))).sum())
+        what = "length" if state.dim == 2 else "area"
+        out = {"surface_energy": (self.gamma * length, extensive_unit("J", state.dim),
                                   f"gamma times the interface {what}, gamma sum V |grad C|")}
         if self.gamma > 0:
             v = state.v[:nf]

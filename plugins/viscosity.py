@@ -33,7 +33,7 @@ of Euler's ``dt |lambda|``).
 Energy budget: each step adds ``-dt m_i a_i . (v_i + v_i') / 2`` (the work of the viscous
 acceleration ``a_i`` at the mean of the velocity it was computed from and the velocity
 after the step, ``m_i = rho_i V_i``) to the particle's
-``viscous_loss`` (J m-1, saved, so a restart continues the sum); the diagnostic
+``viscous_loss`` (J m-1 in 2D, J in 3D; saved, so a restart continues the sum); the diagnostic
 ``viscous_dissipation`` is their total. With walls at rest that is the energy the viscous
 force has dissipated; a moving wall's work on the fluid is counted in it with a minus sign.
 """
@@ -44,7 +44,7 @@ import numpy as np
 
 from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
-from sphframe.plugin import Plugin
+from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_flag
 from sphframe.state import FieldSpec
 
@@ -85,7 +85,7 @@ class Viscosity(Plugin):
     def sph_declare_fields(self, scene):
         return [FieldSpec("mu", (), units="Pa s", long_name="dynamic viscosity",
                           owner=self.name),
-                FieldSpec("viscous_loss", (), units="J m-1", saved=True,
+                FieldSpec("viscous_loss", (), units=extensive_unit("J", scene.dim), saved=True,
                           long_name="energy the viscous force has taken from the particle "
                                     "since the start", owner=self.name)]
 
@@ -151,7 +151,7 @@ class Viscosity(Plugin):
     @hookimpl
     def sph_diagnostics(self, state):
         return {"viscous_dissipation": (
-            float(state["viscous_loss"][: state.n_fluid].sum()), "J m-1",
+            float(state["viscous_loss"][: state.n_fluid].sum()), extensive_unit("J", state.dim),
             "energy dissipated by the viscous force since the start (minus moving walls' "
             "work)")}
 

@@ -169,6 +169,30 @@ def _scatter_indicator(x, ind, x0, y0, d, nxg, nyg, h, num, den):
                     den[jy, ix] += w
 
 
+def _indicator_field(x, inside, h, spacing, margin):
+    """The Shepard-normalised indicator on a grid of ``spacing`` covering the phase's
+    particles plus ``margin`` (default ``2h + 2 spacing``), in the particles' dimension:
+    ``(field, lo)`` with the axes of ``field`` reversed (``[ny, nx]``, ``[nz, ny, nx]``)
+    and its first node at ``lo``."""
+    dim = x.shape[1]
+    margin = 2.0 * h + 2.0 * spacing if margin is None else margin
+    lo = x[inside].min(axis=0) - margin
+    hi = x[inside].max(axis=0) + margin
+    n = (np.ceil((hi - lo) / spacing)).astype(np.int64) + 1
+    num = np.zeros(tuple(n[::-1]))
+    den = np.zeros(tuple(n[::-1]))
+    xs = np.ascontiguousarray(x, dtype=np.float64)
+    ind = inside.astype(np.float64)
+    if dim == 2:
+        _scatter_indicator(xs, ind, lo[0], lo[1], float(spacing), int(n[0]), int(n[1]),
+                           float(h), num, den)
+    else:
+        _scatter_indicator3(xs, ind, lo.astype(np.float64), float(spacing), n, float(h),
+                            num, den)
+    field = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 0.0)
+    return field, lo
+
+
 def indicator_grid(x, inside, h, spacing, margin=None):
     """The phase indicator (1 inside, 0 outside) interpolated onto a grid of ``spacing``
     covering the phase's particles plus ``margin`` (default ``2h + 2 spacing``).
@@ -179,17 +203,7 @@ def indicator_grid(x, inside, h, spacing, margin=None):
     """
     if not np.any(inside):
         return np.zeros((2, 2)), 0.0, 0.0
-    margin = 2.0 * h + 2.0 * spacing if margin is None else margin
-    lo = x[inside].min(axis=0) - margin
-    hi = x[inside].max(axis=0) + margin
-    nxg = int(np.ceil((hi[0] - lo[0]) / spacing)) + 1
-    nyg = int(np.ceil((hi[1] - lo[1]) / spacing)) + 1
-    num = np.zeros((nyg, nxg))
-    den = np.zeros((nyg, nxg))
-    _scatter_indicator(np.ascontiguousarray(x, dtype=np.float64),
-                       inside.astype(np.float64), lo[0], lo[1], float(spacing), nxg, nyg,
-                       float(h), num, den)
-    field = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 0.0)
+    field, lo = _indicator_field(x, inside, h, spacing, margin)
     return field, float(lo[0]), float(lo[1])
 
 
@@ -346,16 +360,7 @@ def indicator_grid_3d(x, inside, h, spacing, margin=None):
     0 (outside)."""
     if not np.any(inside):
         return np.zeros((2, 2, 2)), np.zeros(3)
-    margin = 2.0 * h + 2.0 * spacing if margin is None else margin
-    lo = x[inside].min(axis=0) - margin
-    hi = x[inside].max(axis=0) + margin
-    n = (np.ceil((hi - lo) / spacing)).astype(np.int64) + 1
-    num = np.zeros((n[2], n[1], n[0]))
-    den = np.zeros((n[2], n[1], n[0]))
-    _scatter_indicator3(np.ascontiguousarray(x, dtype=np.float64), inside.astype(np.float64),
-                        lo.astype(np.float64), float(spacing), n, float(h), num, den)
-    field = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 0.0)
-    return field, lo
+    return _indicator_field(x, inside, h, spacing, margin)
 
 
 #: the corners of a grid cube, (x, y, z) offsets, and its six tetrahedra around the

@@ -14,20 +14,25 @@ import math
 import os
 
 from .build import build, check_threads, lattice_volume
+from .plugin import extensive_unit
 from .runner import OutputSchedule, Runner
 from .schemes import check_name, make_scheme
 from .schemes.base import DIAGNOSTIC_META as _SCHEME_META
 
 __all__ = ["Simulation", "lattice_volume"]
 
+#: units of the core diagnostics as in 3D; the extensive ones (:data:`EXTENSIVE`) are per
+#: unit depth in 2D (:func:`sphframe.plugin.extensive_unit`)
 DIAGNOSTIC_META = {
-    "kinetic_energy": ("J m-1", "kinetic energy per unit depth"),
+    "kinetic_energy": ("J", "kinetic energy"),
     "max_speed": ("m s-1", "largest fluid particle speed"),
     "mean_abs_divergence": ("s-1", "mean |div v| after the projection"),
-    "energy_total": ("J m-1", "kinetic energy plus the plugins' *_energy and "
+    "energy_total": ("J", "kinetic energy plus the plugins' *_energy and "
                               "*_dissipation diagnostics (the energy budget)"),
     **_SCHEME_META,
 }
+#: the extensive core diagnostics and what their long names add in 2D
+EXTENSIVE = {"kinetic_energy": " per unit depth", "energy_total": ""}
 
 
 class Simulation:
@@ -136,7 +141,10 @@ class Simulation:
 
     def diagnostic_meta(self, key):
         if key in DIAGNOSTIC_META:
-            return DIAGNOSTIC_META[key]
+            unit, long_name = DIAGNOSTIC_META[key]
+            if key in EXTENSIVE and self.state.dim == 2:
+                return extensive_unit(unit, 2), long_name + EXTENSIVE[key]
+            return unit, long_name
         return self._diag_meta.get(key, ("1", key.replace("_", " ")))
 
     # ---- stepping and running ----------------------------------------------------------

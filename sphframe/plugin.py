@@ -5,6 +5,19 @@ from __future__ import annotations
 from .hookspecs import hookimpl
 
 
+def extensive_unit(unit: str, dim: int) -> str:
+    """The unit of an extensive quantity (an energy, a heat flow, a heat capacity) in a
+    scene of dimension ``dim``: per unit depth in 2D, where a particle is a column of unit
+    depth (``extensive_unit("J", 2) == "J m-1"``, ``extensive_unit("J K-1", 2) ==
+    "J m-1 K-1"``), the unit itself in 3D."""
+    if dim not in (2, 3):
+        raise ValueError(f"extensive_unit: dim must be 2 or 3, got {dim!r}")
+    if dim == 3:
+        return unit
+    head, _, tail = unit.partition(" ")
+    return f"{head} m-1 {tail}" if tail else f"{head} m-1"
+
+
 class Plugin:
     """Convenience base: a ``name``, declared ``requires``/``provides`` field names, and
     ``params()`` used to describe the plugin in the history's global attributes.

@@ -121,7 +121,7 @@ class Scene:
         Use this time step whatever the stability limits say (time-step studies; the
         guards still watch the run).
     max_kinetic_energy : float, optional
-        Kinetic energy per unit depth (J m-1) above which the run stops.
+        Kinetic energy (J m-1 in 2D, per unit depth; J in 3D) above which the run stops.
     volume_relaxation_time : float, optional
         Time constant ``tau`` (s, > 0) of the volume relaxation: a position correction
         (solved with the pressure equation's matrix) that moves particles so that their

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from sphframe import Box, Cylinder, Ellipsoid, Fluid, Scene, Simulation, Sphere, cases
+from sphframe import Box, Circle, Cylinder, Ellipsoid, Fluid, Scene, Simulation, Sphere, cases
 from sphframe import operators as op
 from sphframe.build import build, lattice_volume
 from sphframe.kernel import SUPPORT, kernel_values, normalisation, w0
-from sphframe.plugins import Gravity, Periodic, Walls
+from sphframe.plugins import Gravity, Periodic, SurfaceTension, Walls
 
 REQ = ("correction_all", "correction_fluid", "moment_trace")
 
@@ -455,3 +455,33 @@ def test_3d_couette_with_moving_walls(z_sides):
         errs.append(err[away].max())
     assert max(errs) < 0.02
     assert np.abs(ds.velocity.values[-1, :, 1:]).max() < 0.02 * U
+
+
+def test_extensive_diagnostics_carry_the_dimensions_units(tmp_path):
+    """Energies are per unit depth in 2D (J m-1) and plain in 3D (J): kinetic, total,
+    gravitational, surface and viscous ones, and the per-particle ``viscous_loss``; a
+    sphere's surface energy is gamma times its area (4 pi r^2) to the band's few per cent
+    at r = 6 dx (as the band of test_curvature_of_a_sphere)."""
+    from sphframe.plugin import extensive_unit
+
+    assert extensive_unit("J", 2) == "J m-1" and extensive_unit("J", 3) == "J"
+    assert extensive_unit("J K-1", 2) == "J m-1 K-1"
+    with pytest.raises(ValueError, match="dim must be 2 or 3"):
+        extensive_unit("J", 1)
+    names = ("kinetic_energy", "energy_total", "gravitational_energy", "surface_energy",
+             "viscous_dissipation")
+    r, gamma = 0.3, 0.5
+    for dim, box, region, unit in (
+            (2, Box(1.0, 1.0), Circle((0.5, 0.5), r), "J m-1"),
+            (3, Box(1.0, 1.0, 1.0), Sphere((0.5, 0.5, 0.5), r), "J")):
+        sc = Scene(domain=box, dx=1 / 20,
+                   fluids=[Fluid("b", rho=1.0, mu=0.1),
+                           Fluid("d", rho=1.0, mu=0.1, region=region)],
+                   physics=["viscosity", "gravity", SurfaceTension(gamma=gamma)],
+                   boundaries=[Walls()])
+        ds = Simulation(sc, threads=1).run(1e-3, 1e-3, out=tmp_path / f"e{dim}.nc")
+        for name in names:
+            assert ds[name].attrs["units"] == unit, (dim, name)
+        assert ds.viscous_loss.attrs["units"] == unit
+        size = 2 * math.pi * r if dim == 2 else 4 * math.pi * r * r
+        assert float(ds.surface_energy[0]) / (gamma * size) == pytest.approx(1.0, abs=0.05)

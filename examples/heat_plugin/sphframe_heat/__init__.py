@@ -65,6 +65,7 @@ from sphframe import FieldSpec, Plugin, hookimpl
 from sphframe import operators as op
 from sphframe.boundary import CONDITIONS, INSULATED, Dirichlet, Neumann
 from sphframe.geometry import SIDE_AXIS, SIDES
+from sphframe.plugin import extensive_unit
 from sphframe.scene import check_flag, check_number
 
 from ._kernels import advance, buoyancy, phase_heat_flow
@@ -86,9 +87,8 @@ def _per_fluid(owner, name, value, lo, lo_open=False):
 def _extensive(dim):
     """The units of the extensive diagnostics (heat, heat capacity, heat flow) and the
     phrase their descriptions end with: per unit depth in 2D."""
-    if dim == 2:
-        return {"J": "J m-1", "J/K": "J m-1 K-1", "W": "W m-1", "per": " per unit depth"}
-    return {"J": "J", "J/K": "J K-1", "W": "W", "per": ""}
+    return {"J": extensive_unit("J", dim), "J/K": extensive_unit("J K-1", dim),
+            "W": extensive_unit("W", dim), "per": " per unit depth" if dim == 2 else ""}
 
 
 def _wall_condition(side, value):
