@@ -95,18 +95,69 @@ def fickian_kernel(offsets, j, rx, ry, rz, f, vol, v, coef, cap, dr):
         _add_capped(dr, i, s * gx, s * gy, s * gz, cap)
 
 
+#: what shifting does within 2h of an interface (see :class:`Shifting`)
+INTERFACE_MODES = ("free", "tangential", "off")
+
+
+@nb.njit(parallel=True, cache=True)
+def restrict_at_interfaces(offsets, j, rx, ry, rz, f, vol, phase, n_fluid, dr, remove_all):
+    """At every fluid particle with a fluid neighbour of another phase, remove from ``dr``
+    its component along the interface normal (``remove_all``: all of it). The normal is the
+    direction of ``sum_j V_j F_ij r_ij`` over those neighbours (the gradient of the
+    particle's own phase indicator, up to sign); ``rz``: the z separations (``NO_Z`` in
+    2D)."""
+    three = rz.ndim == 1
+    for i in nb.prange(n_fluid):
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        other = False
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid or phase[jj] == phase[i]:
+                continue
+            other = True
+            c = vol[jj] * f[k]
+            gx += c * rx[k]
+            gy += c * ry[k]
+            if three:
+                gz += c * rz[k]
+        if not other:
+            continue
+        if remove_all:
+            for kk in range(dr.shape[1]):
+                dr[i, kk] = 0.0
+            continue
+        g2 = gx * gx + gy * gy + gz * gz
+        if g2 == 0.0:
+            continue
+        d = dr[i, 0] * gx + dr[i, 1] * gy
+        if three:
+            d += dr[i, 2] * gz
+        d /= g2
+        dr[i, 0] -= d * gx
+        dr[i, 1] -= d * gy
+        if three:
+            dr[i, 2] -= d * gz
+
+
 class Shifting(Plugin):
     """Particle shifting.
 
     ``kind``: ``"xu"`` (paper, default) or ``"fickian"``; ``alpha`` in (0, 0.5] (Xu's
     coefficient, paper 0.05); ``A`` in (0, 10] (Fickian coefficient, default 2);
     ``max_fraction`` in (0, 1]: cap of one displacement in units of ``dx``.
+    ``interface``: ``"free"`` (default) shifts every particle alike; for a particle with a
+    neighbour of another phase (within 2h of an interface) ``"tangential"`` keeps only the
+    displacement along the interface and ``"off"`` none (the phases travel with the
+    particles, so a shift across the interface moves it).
     """
 
     name = "shifting"
     dimensions = (2, 3)
 
-    def __init__(self, kind="xu", alpha=0.05, A=2.0, max_fraction=0.2, correct_velocity=False):
+    def __init__(self, kind="xu", alpha=0.05, A=2.0, max_fraction=0.2, correct_velocity=False,
+                 interface="free"):
         self.correct_velocity = check_flag("shifting", "correct_velocity", correct_velocity)
         if kind not in ("xu", "fickian"):
             raise ValueError(f"shifting: kind must be 'xu' or 'fickian', got {kind!r}")
@@ -115,18 +166,26 @@ class Shifting(Plugin):
         self.A = check_number("shifting", "A", A, lo=0.0, hi=10.0, lo_open=True)
         self.max_fraction = check_number("shifting", "max_fraction", max_fraction, lo=0.0,
                                          hi=1.0, lo_open=True)
+        if interface not in INTERFACE_MODES:
+            raise ValueError(f"shifting: interface must be one of {list(INTERFACE_MODES)}, "
+                             f"got {interface!r}")
+        self.interface = interface
         self._grad_v = None             # buffers of the velocity correction, made once
         self.requires = ("correction_all",) if self.correct_velocity else ()
 
     def params(self):
         out = {"kind": self.kind, "max_fraction": self.max_fraction,
-               "correct_velocity": self.correct_velocity}
+               "correct_velocity": self.correct_velocity, "interface": self.interface}
         out.update({"alpha": self.alpha} if self.kind == "xu" else {"A": self.A})
         return out
 
     @hookimpl
     def sph_displacement(self, state, nbrs, dt, dr):
         self._displace(state, nbrs, dt, dr)
+        if self.interface != "free":
+            restrict_at_interfaces(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f,
+                                   state.vol, state.phase, state.n_fluid, dr,
+                                   self.interface == "off")
         if self.correct_velocity:
             nf = state.n_fluid
             # carry the velocity to the shifted position: v += (grad v) . dr

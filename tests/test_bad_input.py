@@ -129,6 +129,8 @@ BAD_PLUGIN_PARAMS = {
                                                            "'a lot'"]),
     "shifting A": (lambda: Shifting(kind="fickian", A=11.0), ["shifting: A = 11.0",
                                                               "(0, 10]"]),
+    "shifting interface": (lambda: Shifting(interface="normal"),
+                           ["shifting: interface must be one of", "'tangential'", "'normal'"]),
     "shifting flag": (lambda: Shifting(correct_velocity="yes"),
                       ["correct_velocity must be True or False", "'yes'"]),
     "walls velocity not a map": (lambda: Walls(velocity=[1.0, 0.0]),
