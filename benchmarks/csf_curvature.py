@@ -17,6 +17,11 @@ the measure by a few per cent from one shape to the next at r = 6 dx; an aspect 
 above one (eps >= 0.2) keeps the deformation larger than a spacing.
 
     python benchmarks/csf_curvature.py --dim 2 3 --r-dx 4 6 8 --eps 0.3 --spread band fringe
+
+``--shape strained`` builds the drop as a lattice sphere (circle) and moves its particles
+by the volume-keeping strain onto the same spheroid (ellipse), continuously, as a flow
+deforms a drop; the default ``cut`` takes the lattice points inside the spheroid, whose
+staircase scatters the measure at small deformations.
 """
 
 from __future__ import annotations
@@ -28,8 +33,8 @@ import time
 import numpy as np
 
 
-def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band"):
-    from sphframe import Box, Ellipse, Ellipsoid, Fluid, Scene, Simulation
+def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut"):
+    from sphframe import Box, Circle, Ellipse, Ellipsoid, Fluid, Scene, Simulation, Sphere
     from sphframe.plugins import SurfaceTension, Walls
 
     r = 0.01
@@ -37,14 +42,29 @@ def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band"):
     b = r / (1.0 + eps) ** (0.5 if dim == 3 else 1.0)
     side = box_over_r * r
     centre = (side / 2,) * dim
-    region = Ellipsoid(centre, (b, a, b)) if dim == 3 else Ellipse(centre, b, a)
+    if shape == "cut":
+        region = Ellipsoid(centre, (b, a, b)) if dim == 3 else Ellipse(centre, b, a)
+    else:
+        region = Sphere(centre, r) if dim == 3 else Circle(centre, r)
     scene = Scene(domain=Box(*(side,) * dim), dx=r / r_dx,
                   fluids=[Fluid("bulk", rho=1000.0, mu=1.0),
                           Fluid("drop", rho=1000.0, mu=1.0, region=region)],
                   physics=[SurfaceTension(1.0, spread=spread)], boundaries=[Walls()],
                   shifting=False, dt_max=1e-3)
-    st = Simulation(scene, threads=1).state
+    sim = Simulation(scene, threads=1)
+    st = sim.state
     nf = st.n_fluid
+    if shape == "strained":
+        # the lattice sphere (circle) moved by the volume-keeping strain that takes it to
+        # the spheroid (ellipse), blended to rest between 2 r and 2.5 r from the centre
+        x = st.x[:nf] - side / 2
+        s = np.clip((2.5 * r - np.sqrt((x * x).sum(axis=1))) / (0.5 * r), 0.0, 1.0)
+        stretch = 1.0 + eps * s
+        squeeze = stretch ** (-0.5 if dim == 3 else -1.0)
+        st.x[:nf] = side / 2 + x * squeeze[:, None]
+        st.x[:nf, 1] = side / 2 + x[:, 1] * stretch
+        nb = sim.model.geometry()
+        sim.model.hook.sph_auxiliary(state=st, nbrs=nb)
     k = st["curvature"][:nf]
     g = st["colour_gradient"][:nf]
     w = np.sqrt((g * g).sum(axis=1))
@@ -63,7 +83,8 @@ def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band"):
     basis = np.vstack([np.ones_like(mode), mode]).T * sw[:, None]
     sim_fit = np.linalg.lstsq(basis, k[sel] * sw, rcond=None)[0]
     exact_fit = np.linalg.lstsq(basis, exact[sel] * sw, rcond=None)[0]
-    return {"dim": dim, "r_dx": r_dx, "eps": eps, "spread": spread, "aspect": a / b,
+    return {"dim": dim, "r_dx": r_dx, "eps": eps, "spread": spread, "shape": shape,
+            "aspect": a / b,
             "n_fluid": nf,
             "k0_r": float(sim_fit[0] * r), "k0_exact_r": float(exact_fit[0] * r),
             "k2_r": float(sim_fit[1] * r), "k2_exact_r": float(exact_fit[1] * r),
@@ -77,6 +98,10 @@ def main(argv=None):
     ap.add_argument("--eps", type=float, nargs="+", default=[0.3])
     ap.add_argument("--spread", nargs="+", default=["band", "fringe"],
                     help="the surface_tension plugin's curvature spreading")
+    ap.add_argument("--shape", nargs="+", default=["cut"], choices=["cut", "strained"],
+                    help="cut: the lattice cut to the spheroid (ellipse); strained: a lattice "
+                         "sphere (circle) strained into it, its particles moved continuously as "
+                         "a flow moves them")
     a = ap.parse_args(argv)
     if any(not r > 1.0 for r in a.r_dx):
         raise SystemExit(f"--r-dx must be > 1 (particles per drop radius), got {a.r_dx}")
@@ -89,11 +114,12 @@ def main(argv=None):
             if not 0.0 < eps < 1.0:
                 raise SystemExit(f"--eps must lie in (0, 1), got {eps}")
             for r_dx in a.r_dx:
-                for spread in a.spread:
-                    t0 = time.perf_counter()
-                    row = curvature_p2(dim, r_dx, eps, spread=spread)
-                    row["wall_s"] = round(time.perf_counter() - t0, 2)
-                    print(json.dumps(row), flush=True)
+                for shape in a.shape:
+                    for spread in a.spread:
+                        t0 = time.perf_counter()
+                        row = curvature_p2(dim, r_dx, eps, spread=spread, shape=shape)
+                        row["wall_s"] = round(time.perf_counter() - t0, 2)
+                        print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":
