@@ -92,6 +92,17 @@ def test_fringe_spreading_keeps_more_of_the_restoring_curvature():
         assert band < 0.92 and fringe > band + 0.05, (dim, band, fringe)
 
 
+def test_a_continuously_strained_circle_has_its_exact_restoring_curvature_with_fringe():
+    """A lattice circle strained onto an ellipse (``shape="strained"``, particles moved as
+    a flow moves them, r = 6 dx, aspect 1.14): ``fringe`` reads 1.01 of the exact P2
+    curvature, ``band`` 0.94, each within 3 % of that."""
+    bench = _bench("csf_curvature")
+    fringe = bench.curvature_p2(2, 6.0, 0.065, spread="fringe", shape="strained")
+    band = bench.curvature_p2(2, 6.0, 0.065, spread="band", shape="strained")
+    assert fringe["k2_ratio"] == pytest.approx(1.0, abs=0.03)
+    assert band["k2_ratio"] == pytest.approx(0.94, abs=0.03)
+
+
 def test_ehd_traction_of_a_dielectric_drop_converges_to_the_sharp_one():
     """A perfect dielectric drop (S = R = 3) at rest in 2D: the P2 part of the normal
     electric traction is 0.51 / 0.71 / 0.96 of the sharp one at r = 4 / 6 / 12 dx
