@@ -734,12 +734,19 @@ def open_history(path, load: bool = False) -> xr.Dataset:
     path = os.fspath(path)
     if not os.path.exists(path):
         raise HistoryError(f"no history file at {path!r}")
-    ds = _join(path)
-    if load:
+    rdir = records_dir(path)
+    for _ in range(20):
+        ds = _join(path)
+        if not load:
+            return ds
+        joined = ds.attrs.get("run_status") == RUNNING      # base and record files
         try:
             ds.load()
+            return ds
         except (RuntimeError, OSError) as exc:
+            if joined and not os.path.isdir(rdir):
+                continue        # the run consolidated its records while they were read
             raise HistoryError(f"{path!r} is damaged: its data cannot be read ({exc})") from exc
         finally:
             ds.close()
-    return ds
+    raise HistoryError(f"{path!r} keeps changing while being read; try again")

@@ -264,3 +264,34 @@ def test_open_history_while_the_run_ends_between_opening_and_looking(tmp_path, m
         assert ds.sizes["time"] == 3
         assert ds.attrs["run_status"] == "finished"
     assert len(calls) == 2                 # the first look was retried
+
+
+def test_open_history_load_while_the_run_ends_between_joining_and_reading(tmp_path,
+                                                                          monkeypatch):
+    # open_history(load=True) joins the base and the record files, then reads them; the
+    # writer's end can remove the records folder in between: the read is retried on the
+    # consolidated file, not reported as damage
+    import xarray as xr
+    from test_history import tiny_scene
+
+    path = tmp_path / "h.nc"
+    sim = Simulation(tiny_scene(), threads=1)
+    w = HistoryWriter(path, sim)
+    for _ in range(3):
+        w.write(sim.diagnostics())
+        sim.step()
+    real_load = xr.Dataset.load
+    calls = []
+
+    def end_the_run_then_load(self, **kw):
+        calls.append(1)
+        if len(calls) == 1:
+            w.close()                      # consolidated: the record files are gone,
+            raise OSError("[Errno -101] NetCDF: HDF error")     # as a read of one fails
+        return real_load(self, **kw)
+
+    monkeypatch.setattr(xr.Dataset, "load", end_the_run_then_load)
+    ds = open_history(path, load=True)
+    assert ds.sizes["time"] == 3 and ds.attrs["run_status"] == "finished"
+    assert np.isfinite(ds.position.values).all()
+    assert len(calls) == 2                 # the first read was retried
