@@ -33,18 +33,24 @@ scaling): at density ratio 1000 the light phase is not flung by the full capilla
 A scheme that asks for the particle's own density (``paper``, eq. 19) gets that. For equal
 densities the two are identical.
 
-Spreading the curvature. With ``spread="band"`` (default) every particle of the band takes
-the ``|grad C|``-weighted mean of the reliable curvatures within its support, a smoothing
-along the interface that also attenuates how the curvature varies around a deformed drop:
-the P2 part of the curvature of a spheroid of aspect 1.48 (3D) / an ellipse of 1.69 (2D)
-reads 0.76 / 0.82 / 0.93 of the exact one at r = 4 / 6 / 8 dx in 3D and 0.70 / 0.89 / 0.94
-in 2D (``benchmarks/csf_curvature.py``), and a steady deformation is inflated by about the
-inverse. ``spread="fringe"`` keeps each reliable particle's own ``-div n`` and spreads only
-onto the band's particles without a reliable normal: 0.95 / 0.90 / 0.98 (3D) and 0.85 /
-0.97 / 0.97 (2D). Measured on ``ehd-drop`` (nx 96, r = 6 dx): D_N / D_F 1.098 -> 1.044 for
-(0.5, 3, 0.1) and 1.222 -> 1.160 for (1, 0.1, 0.05); on ``laplace`` (nx 40) the jump
-+1.17 % -> +1.47 % and the spurious capillary number 2.5e-3 -> 2.0e-3. The default stays
-``band`` until every multi-phase case has been validated with ``fringe``.
+Spreading the curvature. The reliable particles' ``-div n`` is spread onto the band's
+particles without a reliable normal as the ``|grad C|``-weighted mean of the reliable
+curvatures within their support. With ``spread="band"`` (default) every particle of the
+band takes that mean, a smoothing along the interface that also attenuates how the
+curvature varies around a deformed drop; with ``spread="fringe"`` each reliable particle
+keeps its own. On a lattice sphere (circle) strained continuously onto a spheroid
+(ellipse), as a flow deforms a drop, ``band`` carries 0.85 (3D) / 0.94 (2D) of the exact
+P2 (restoring) curvature at r = 6 dx and 0.98 / 0.97 at 10 dx, ``fringe`` 0.93 / 1.01 and
+1.02 / 0.99 (``benchmarks/csf_curvature.py --shape strained``); a steady deformation is
+inflated by about the inverse. Measured on every multi-phase case at its default (README):
+``fringe`` brings ``ehd-drop`` (nx 96, r = 6 dx) 0.03-0.09 closer to Feng's D in eight of
+its nine circulating cases (the least steady, (0.5, 3, 0.05), moves from 0.97 to 0.86)
+and passes the 2D verdicts that ``band`` passes, but it raises
+the spurious currents of a coarse light drop (density ratio 1000, viscosity ratio 100,
+nx 20: capillary number up to 0.058 against 0.022, over tests/test_hard.py's 0.05) and the
+static jumps (``laplace`` +1.47 % against +1.17 %, ``laplace-3d`` +2.95 % against
++2.27 %). So ``band`` stays the default and ``fringe`` is the choice for the deformation
+of drops at moderate density ratios.
 
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves

@@ -8,7 +8,7 @@ from .geometry import Box, Circle, Cylinder, Ellipse, Ellipsoid, Shape, Sphere
 from .history import HistoryError, open_history
 from .hookspecs import hookimpl
 from .integrator import Simulation
-from .plugin import Plugin
+from .plugin import Plugin, extensive_unit
 from .registry import known_plugins, register_plugin
 from .scene import Fluid, Scene
 from .state import FieldSpec
@@ -23,6 +23,7 @@ except Exception:  # pragma: no cover
 __all__ = [
     "Box", "Circle", "Ellipse", "Sphere", "Ellipsoid", "Cylinder", "Shape", "Fluid", "Scene",
     "Simulation", "FieldSpec",
-    "Plugin", "hookimpl", "open_history", "HistoryError", "register_plugin", "known_plugins",
+    "Plugin", "extensive_unit", "hookimpl", "open_history", "HistoryError", "register_plugin",
+    "known_plugins",
     "__version__",
 ]

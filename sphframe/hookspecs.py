@@ -188,7 +188,7 @@ def sph_diagnostics(state, nbrs):
     neighbour list, with the core quantities the scene requested).
 
     Units follow the scene's dimension: an extensive diagnostic is per unit depth in 2D
-    (J m-1, W m-1) and not in 3D (J, W): ``sphframe.plugin.extensive_unit("J", state.dim)``
+    (J m-1, W m-1) and not in 3D (J, W): ``sphframe.extensive_unit("J", state.dim)``
     gives the right one.
 
     Energy budget: a plugin that owns an energy reports it as ``<term>_energy`` (J m-1 in

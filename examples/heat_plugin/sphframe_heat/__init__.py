@@ -61,11 +61,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphframe import FieldSpec, Plugin, hookimpl
+from sphframe import FieldSpec, Plugin, extensive_unit, hookimpl
 from sphframe import operators as op
 from sphframe.boundary import CONDITIONS, INSULATED, Dirichlet, Neumann
 from sphframe.geometry import SIDE_AXIS, SIDES
-from sphframe.plugin import extensive_unit
 from sphframe.scene import check_flag, check_number
 
 from ._kernels import advance, buoyancy, phase_heat_flow
