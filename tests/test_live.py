@@ -233,21 +233,28 @@ def test_exported_view_follows_the_run_and_ends_in_the_single_file(tmp_path):
                                    ds.time.values)
 
 
+def running_history(path, records):
+    """A history at ``path`` that a run is still writing: ``records`` records of the tiny
+    two-phase scene, one step apart, its writer (returned) not yet closed."""
+    from test_history import tiny_scene
+
+    sim = Simulation(tiny_scene(), threads=1)
+    w = HistoryWriter(path, sim)
+    for _ in range(records):
+        w.write(sim.diagnostics())
+        sim.step()
+    return w
+
+
 def test_open_history_while_the_run_ends_between_opening_and_looking(tmp_path, monkeypatch):
     # the writer's end (consolidation: a new file renamed over the base, then the records
     # folder removed) can fall between opening the base and looking for the folder; the
     # base then opened is the replaced one, which holds no record (sphframe watch read an
     # empty dataset and failed with an IndexError in CI)
-    from test_history import tiny_scene
-
     import sphframe.history as history
 
     path = tmp_path / "h.nc"
-    sim = Simulation(tiny_scene(), threads=1)
-    w = HistoryWriter(path, sim)
-    for _ in range(3):
-        w.write(sim.diagnostics())
-        sim.step()
+    w = running_history(path, 3)
     assert os.path.isdir(records_dir(path))
     real_open = history._open_base
     calls = []
@@ -272,14 +279,9 @@ def test_open_history_load_while_the_run_ends_between_joining_and_reading(tmp_pa
     # writer's end can remove the records folder in between: the read is retried on the
     # consolidated file, not reported as damage
     import xarray as xr
-    from test_history import tiny_scene
 
     path = tmp_path / "h.nc"
-    sim = Simulation(tiny_scene(), threads=1)
-    w = HistoryWriter(path, sim)
-    for _ in range(3):
-        w.write(sim.diagnostics())
-        sim.step()
+    w = running_history(path, 3)
     real_load = xr.Dataset.load
     calls = []
 
