@@ -12,6 +12,15 @@ Two laws:
 Both sum over all neighbours, walls included, which keeps particles off walls. A
 displacement is capped at ``max_fraction * dx`` so a disordered start cannot throw
 particles across cells.
+
+Near an interface (``interface``): the phases travel with the particles, so a shift across
+an interface moves it. ``"tangential"`` keeps only the part along the interface within 2h
+of it, ``"off"`` shifts nothing there. Measured (README, couette-drop): a sheared drop at
+r = 6 dx reads D_f / Ca 1.527 free, 1.455 tangential, 1.359 off, 1.314 unshifted, and at
+that resolution free shifting lets it creep (1.40 -> 1.73 from t* = 2 to 20; steady at
+10 dx). But a rising bubble needs its interface shifted: with ``"off"`` Hysing's case fails
+and bubble-breakup's pressure solve stops converging on the clustered interface; with
+``"tangential"`` Hysing's peak time is 5.6 % late. Hence ``"free"`` by default.
 """
 
 from __future__ import annotations
