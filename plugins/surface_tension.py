@@ -49,8 +49,9 @@ and passes the 2D verdicts that ``band`` passes, but it raises
 the spurious currents of a coarse light drop (density ratio 1000, viscosity ratio 100,
 nx 20: capillary number up to 0.058 against 0.022, over tests/test_hard.py's 0.05) and the
 static jumps (``laplace`` +1.47 % against +1.17 %, ``laplace-3d`` +2.95 % against
-+2.27 %). So ``band`` stays the default and ``fringe`` is the choice for the deformation
-of drops at moderate density ratios.
++2.27 %). In 3D it brings ``ehd-drop-3d``'s ratio-judged cases from 1.18-1.34 to
+1.07-1.20 of Taylor's D (r = 6 dx). So ``band`` stays the default and ``fringe`` is the
+choice for the deformation of drops at moderate density ratios.
 
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves
