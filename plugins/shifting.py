@@ -126,6 +126,8 @@ def restrict_at_interfaces(offsets, j, rx, ry, rz, f, vol, phase, n_fluid, dr, r
             if jj >= n_fluid or phase[jj] == phase[i]:
                 continue
             other = True
+            if remove_all:
+                break                    # no normal needed: the particle is not shifted
             c = vol[jj] * f[k]
             gx += c * rx[k]
             gy += c * ry[k]
