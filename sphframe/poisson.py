@@ -195,25 +195,44 @@ def _parallel(n, nt):
     return n >= PAR_MIN and nt > 1
 
 
+# The solver loops take their vectors as (m, n) arrays of one or two columns (m = 2: the
+# pressure and the volume-relaxation potential, which share a matrix, solved together so
+# that every pass over the matrix serves both). Each column sees exactly the arithmetic of
+# a solve of its own, in the same order: a column's result does not depend on whether it
+# was solved alone or beside another.
+
+
 @nb.njit(cache=True, inline="always")
 def _row_product(ptr, idx, val, x, i):
-    """Row ``i`` of ``A x``."""
+    """Row ``i`` of ``A x`` for the columns of ``x`` (m, n): ``(s0, s1)``, ``s1 = 0``
+    for one column."""
     one = np.uint64(1)
-    s = 0.0
+    s0 = 0.0
+    s1 = 0.0
     k = np.uint64(ptr[i])
     k1 = np.uint64(ptr[i + 1])
-    while k < k1:
-        s += val[k] * x[np.uint64(idx[k])]
-        k += one
-    return s
+    if x.shape[0] == 2:
+        while k < k1:
+            v = val[k]
+            j = np.uint64(idx[k])
+            s0 += v * x[0, j]
+            s1 += v * x[1, j]
+            k += one
+    else:
+        while k < k1:
+            s0 += val[k] * x[0, np.uint64(idx[k])]
+            k += one
+    return s0, s1
 
 
 @nb.njit(cache=True, inline="always")
 def _relax_row(ptr, idx, val, b, x, xold, i, lo, hi):
-    """Gauss-Seidel update of row ``i``: columns in ``[lo, hi)`` read ``x`` (the sweep's
-    new values), the others ``xold`` (its start)."""
+    """Gauss-Seidel update of row ``i`` (every column): columns of the matrix in
+    ``[lo, hi)`` read ``x`` (the sweep's new values), the others ``xold`` (its start)."""
     one = np.uint64(1)
-    s = b[i]
+    two = x.shape[0] == 2
+    s0 = b[0, i]
+    s1 = b[1, i] if two else 0.0
     d = 0.0
     k = np.uint64(ptr[i])
     k1 = np.uint64(ptr[i + 1])
@@ -221,29 +240,46 @@ def _relax_row(ptr, idx, val, b, x, xold, i, lo, hi):
     width = np.uint64(hi - lo)
     while k < k1:
         j = idx[k]
+        v = val[k]
         if j == i:
-            d += val[k]
+            d += v
         elif np.uint64(j) - base < width:           # one unsigned test for lo <= j < hi
-            s -= val[k] * x[np.uint64(j)]
+            s0 -= v * x[0, np.uint64(j)]
+            if two:
+                s1 -= v * x[1, np.uint64(j)]
         else:
-            s -= val[k] * xold[np.uint64(j)]
+            s0 -= v * xold[0, np.uint64(j)]
+            if two:
+                s1 -= v * xold[1, np.uint64(j)]
         k += one
-    x[i] = s / d if d != 0.0 else 0.0
+    x[0, i] = s0 / d if d != 0.0 else 0.0
+    if two:
+        x[1, i] = s1 / d if d != 0.0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _store_row(out, i, s0, s1):
+    out[0, i] = s0
+    if out.shape[0] == 2:
+        out[1, i] = s1
 
 
 @nb.njit(parallel=True, cache=True)
 def _spmv_threads(ptr, idx, val, x, out):
     for i in nb.prange(ptr.shape[0] - 1):
-        out[i] = _row_product(ptr, idx, val, x, i)
+        s0, s1 = _row_product(ptr, idx, val, x, i)
+        _store_row(out, i, s0, s1)
 
 
 @nb.njit(cache=True)
 def _spmv(ptr, idx, val, x, out, nt=1):
+    """``out = A x`` column by column (x, out: (m, n))."""
     if _parallel(ptr.shape[0] - 1, nt):
         _spmv_threads(ptr, idx, val, x, out)         # rows are independent: same bits
         return
     for i in range(ptr.shape[0] - 1):
-        out[i] = _row_product(ptr, idx, val, x, i)
+        s0, s1 = _row_product(ptr, idx, val, x, i)
+        _store_row(out, i, s0, s1)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -252,8 +288,8 @@ def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk, xold):
     within a block the rows are swept in order with the block's new values, across blocks
     the values of the sweep's start are read, so the result does not depend on which
     thread runs first. The backward sweep is the forward one's transpose, block by block,
-    so the V-cycle stays symmetric (a CG preconditioner). ``xold``: a work array of ``n``
-    entries, overwritten."""
+    so the V-cycle stays symmetric (a CG preconditioner). ``xold``: a work array shaped
+    like ``x``, overwritten."""
     n = ptr.shape[0] - 1
     xold[:] = x
     for blk in nb.prange(nblk):
@@ -265,7 +301,8 @@ def _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nblk, xold):
 
 @nb.njit(cache=True)
 def _gauss_seidel(ptr, idx, val, b, x, forward, work, nt=1):
-    """One sweep on ``A x = b``; ``work`` (n entries) is scratch for the threaded sweep."""
+    """One sweep on ``A x = b``; ``work`` (shaped like ``x``) is scratch for the threaded
+    sweep."""
     n = ptr.shape[0] - 1
     if _parallel(n, nt):
         _gauss_seidel_blocks(ptr, idx, val, b, x, forward, nt, work)
@@ -277,43 +314,50 @@ def _gauss_seidel(ptr, idx, val, b, x, forward, work, nt=1):
 @nb.njit(cache=True)
 def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
             cinv, xs, bs, ws, nt=1):
-    """``z = M r``: one V-cycle, forward Gauss-Seidel down, backward up (symmetric)."""
+    """``z = M r`` (r, z: (m, n)): one V-cycle, forward Gauss-Seidel down, backward up
+    (symmetric); ``xs``, ``bs``, ``ws``: the hierarchy's scratch, (m, all levels)."""
+    m = r.shape[0]
     n0 = vo[1] - vo[0]
-    for q in range(n0):
-        bs[q] = r[q]
+    for c in range(m):
+        for q in range(n0):
+            bs[c, q] = r[c, q]
     for lv in range(nlev - 1):
         a0, a1 = vo[lv], vo[lv + 1]
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
-        x = xs[a0:a1]
-        b = bs[a0:a1]
+        x = xs[:, a0:a1]
+        b = bs[:, a0:a1]
         x[:] = 0.0
-        w = ws[a0:a1]                   # scratch of the sweep, then the residual
+        w = ws[:, a0:a1]                # scratch of the sweep, then the residual
         _gauss_seidel(A[0], A[1], A[2], b, x, True, w, nt)
         _spmv(A[0], A[1], A[2], x, w, nt)
-        for q in range(a1 - a0):
-            w[q] = b[q] - w[q]
+        for c in range(m):
+            for q in range(a1 - a0):
+                w[c, q] = b[c, q] - w[c, q]
         R = (rp[rpo[lv]:rpo[lv] + vo[lv + 2] - a1 + 1], ri[rio[lv]:rio[lv + 1]],
              rv[rio[lv]:rio[lv + 1]])
-        _spmv(R[0], R[1], R[2], w, bs[a1:vo[lv + 2]], nt)
+        _spmv(R[0], R[1], R[2], w, bs[:, a1:vo[lv + 2]], nt)
     c0, c1 = vo[nlev - 1], vo[nlev]
     nc = c1 - c0
-    for q in range(nc):
-        s = 0.0
-        for t in range(nc):
-            s += cinv[q, t] * bs[c0 + t]
-        xs[c0 + q] = s
+    for c in range(m):
+        for q in range(nc):
+            s = 0.0
+            for t in range(nc):
+                s += cinv[q, t] * bs[c, c0 + t]
+            xs[c, c0 + q] = s
     for lv in range(nlev - 2, -1, -1):
         a0, a1 = vo[lv], vo[lv + 1]
         P = (pp[ppo[lv]:ppo[lv] + a1 - a0 + 1], pi[pio[lv]:pio[lv + 1]], pv[pio[lv]:pio[lv + 1]])
-        w = ws[a0:a1]
-        _spmv(P[0], P[1], P[2], xs[a1:vo[lv + 2]], w, nt)
-        x = xs[a0:a1]
-        for q in range(a1 - a0):
-            x[q] += w[q]
+        w = ws[:, a0:a1]
+        _spmv(P[0], P[1], P[2], xs[:, a1:vo[lv + 2]], w, nt)
+        x = xs[:, a0:a1]
+        for c in range(m):
+            for q in range(a1 - a0):
+                x[c, q] += w[c, q]
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
-        _gauss_seidel(A[0], A[1], A[2], bs[a0:a1], x, False, w, nt)   # w is free again
-    for q in range(n0):
-        z[q] = xs[q]
+        _gauss_seidel(A[0], A[1], A[2], bs[:, a0:a1], x, False, w, nt)   # w is free again
+    for c in range(m):
+        for q in range(n0):
+            z[c, q] = xs[c, q]
 
 
 @nb.njit(parallel=True, cache=True)
@@ -337,64 +381,112 @@ def _dot(a, b, nt=1):
 
 
 @nb.njit(cache=True)
+def _dots(a, b, nt=1):
+    """The dot product of each column pair of ``a`` and ``b`` (m, n)."""
+    out = np.empty(a.shape[0])
+    for c in range(a.shape[0]):
+        out[c] = _dot(a[c], b[c], nt)
+    return out
+
+
+@nb.njit(cache=True)
 def _residual(ptr, idx, val, b, x, r, nt=1):
-    """``r = b - A x``; returns ``|b|``."""
+    """``r = b - A x`` (m, n); returns each column's ``|b|``."""
     _spmv(ptr, idx, val, x, r, nt)
-    bn = 0.0
-    for i in range(b.shape[0]):
-        r[i] = b[i] - r[i]
-        bn += b[i] * b[i]
-    return np.sqrt(bn)
+    m, n = b.shape
+    bn = np.empty(m)
+    for c in range(m):
+        s = 0.0
+        for i in range(n):
+            r[c, i] = b[c, i] - r[c, i]
+            s += b[c, i] * b[c, i]
+        bn[c] = np.sqrt(s)
+    return bn
 
 
 @nb.njit(cache=True)
 def _precondition(r, z, h, nt=1):
-    """``z = M^-1 r``: one V-cycle of the flattened hierarchy ``h`` (:func:`_flatten`)."""
+    """``z = M^-1 r`` (m, n): one V-cycle of the flattened hierarchy ``h``
+    (:func:`_flatten`)."""
     nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
         ws = h
+    m = r.shape[0]
     _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
-            cinv, xs, bs, ws, nt)
+            cinv, xs[:m], bs[:m], ws[:m], nt)
 
 
 @nb.njit(cache=True)
 def _pcg(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
-    """Preconditioned CG on ``A x = b`` (``A`` CSR) from the guess in ``x`` (updated in
-    place); stops at ``|r| <= rtol |b|``. Returns (iterations, true relative residual)."""
-    n = b.shape[0]
-    r = np.empty(n)
-    z = np.empty(n)
-    q = np.empty(n)
+    """Preconditioned CG on ``A x = b`` for each column of ``b`` (m, n) (``A`` CSR), from
+    the guess in ``x`` (updated in place); column ``c`` stops at ``|r| <= rtol[c] |b|``
+    or after ``maxiter[c]`` iterations and is then left alone while the others go on.
+    Returns (iterations, true relative residual), one per column."""
+    m, n = b.shape
+    r = np.empty((m, n))
+    z = np.empty((m, n))
+    q = np.empty((m, n))
+    p = np.zeros((m, n))
     bn = _residual(ptr, idx, val, b, x, r, nt)
     tol = rtol * bn
-    rn = np.sqrt(_dot(r, r, nt))
-    it = 0
-    if rn > tol:
+    rn = np.sqrt(_dots(r, r, nt))
+    it = np.zeros(m, dtype=np.int64)
+    active = (rn > tol) & (it < maxiter)
+    rz = np.zeros(m)
+    if active.any():
         _precondition(r, z, h, nt)
-        p = z.copy()
-        rz = _dot(r, z, nt)
-        while it < maxiter:
+        p[:] = z
+        rz = _dots(r, z, nt)
+        while active.any():
             _spmv(ptr, idx, val, p, q, nt)
-            pq = _dot(p, q, nt)
-            if not (pq > 0.0):
-                break                       # not positive definite (or breakdown)
-            alpha = rz / pq
-            for i in range(n):
-                x[i] += alpha * p[i]
-                r[i] -= alpha * q[i]
-            it += 1
-            rn = np.sqrt(_dot(r, r, nt))
-            if rn <= tol or not np.isfinite(rn):
+            pq = _dots(p, q, nt)
+            for c in range(m):
+                if not active[c]:
+                    continue
+                if not (pq[c] > 0.0):
+                    active[c] = False       # not positive definite (or breakdown)
+                    continue
+                alpha = rz[c] / pq[c]
+                for i in range(n):
+                    x[c, i] += alpha * p[c, i]
+                    r[c, i] -= alpha * q[c, i]
+                it[c] += 1
+            rn = np.sqrt(_dots(r, r, nt))
+            for c in range(m):
+                if active[c] and (rn[c] <= tol[c] or not np.isfinite(rn[c])
+                                  or it[c] >= maxiter[c]):
+                    active[c] = False
+            if not active.any():
                 break
             _precondition(r, z, h, nt)
-            rz_new = _dot(r, z, nt)
-            if not (rz > 0.0 and np.isfinite(rz_new)):
-                break                       # the preconditioner broke down
-            beta = rz_new / rz
-            rz = rz_new
-            for i in range(n):
-                p[i] = z[i] + beta * p[i]
+            rz_new = _dots(r, z, nt)
+            for c in range(m):
+                if not active[c]:
+                    continue
+                if not (rz[c] > 0.0 and np.isfinite(rz_new[c])):
+                    active[c] = False       # the preconditioner broke down
+                    continue
+                beta = rz_new[c] / rz[c]
+                rz[c] = rz_new[c]
+                for i in range(n):
+                    p[c, i] = z[c, i] + beta * p[c, i]
     _residual(ptr, idx, val, b, x, q, nt)
-    return it, np.sqrt(_dot(q, q, nt)) / bn
+    return it, np.sqrt(_dots(q, q, nt)) / bn
+
+
+@nb.njit(cache=True)
+def _spmv1(ptr, idx, val, x, out, nt=1):
+    _spmv(ptr, idx, val, x.reshape((1, x.shape[0])), out.reshape((1, out.shape[0])), nt)
+
+
+@nb.njit(cache=True)
+def _precondition1(r, z, h, nt=1):
+    _precondition(r.reshape((1, r.shape[0])), z.reshape((1, z.shape[0])), h, nt)
+
+
+@nb.njit(cache=True)
+def _residual1(ptr, idx, val, b, x, r, nt=1):
+    return _residual(ptr, idx, val, b.reshape((1, b.shape[0])), x.reshape((1, x.shape[0])),
+                     r.reshape((1, r.shape[0])), nt)[0]
 
 
 @nb.njit(cache=True)
@@ -405,7 +497,7 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
     products. Returns (iterations, true relative residual)."""
     n = b.shape[0]
     r = np.empty(n)
-    bn = _residual(ptr, idx, val, b, x, r, nt)
+    bn = _residual1(ptr, idx, val, b, x, r, nt)
     tol = rtol * bn
     rn = np.sqrt(_dot(r, r, nt))
     it = 0
@@ -427,8 +519,8 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
             beta = (rho / rho_old) * (alpha / omega)
             for i in range(n):
                 p[i] = r[i] + beta * (p[i] - omega * v[i])
-            _precondition(p, ph, h, nt)
-            _spmv(ptr, idx, val, ph, v, nt)
+            _precondition1(p, ph, h, nt)
+            _spmv1(ptr, idx, val, ph, v, nt)
             rv0 = _dot(r0, v, nt)
             if rv0 == 0.0:
                 break
@@ -441,8 +533,8 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
                 for i in range(n):
                     x[i] += alpha * ph[i]
                 break
-            _precondition(s, sh, h, nt)
-            _spmv(ptr, idx, val, sh, t, nt)
+            _precondition1(s, sh, h, nt)
+            _spmv1(ptr, idx, val, sh, t, nt)
             tt = _dot(t, t, nt)
             omega = _dot(t, s, nt) / tt if tt > 0.0 else 0.0
             for i in range(n):
@@ -452,7 +544,7 @@ def _pbicgstab(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
             if rn <= tol or not np.isfinite(rn):
                 break
             rho_old = rho
-    _residual(ptr, idx, val, b, x, r, nt)
+    _residual1(ptr, idx, val, b, x, r, nt)
     return it, np.sqrt(_dot(r, r, nt)) / bn
 
 
@@ -678,20 +770,79 @@ class AMGSolver:
         by :func:`assemble`) ``b`` is first projected onto the operator's range: made
         orthogonal to its left null vector ``null`` (default the constants, right for a
         symmetric operator), then its pinned entry zeroed."""
+        b, bnorm = self._range(b, pin, null)
+        if bnorm == 0.0:
+            return np.zeros_like(b)
+        self._ready(a)
+        x, it, res = self._cg(a, b, x0)
+        return self._finish(a, b, x, it, res)
+
+    def solve_pair(self, a, b, x0, other: AMGSolver, b2, x02, pin=-1):
+        """``self.solve(a, b, x0, pin)``, then ``other`` on the same symmetric matrix with
+        this solver's hierarchy (:meth:`share`) for ``b2`` from ``x02``, in one CG run
+        whose passes over the matrices serve both right-hand sides (each column's
+        arithmetic is that of its own solve, so both results and both solvers' counts are
+        those of the two solves in sequence; the CG time is booked to this solver).
+        Returns ``(x, x2)``; a failure of this solve raises :class:`SolveFailed`, one of
+        ``other``'s is returned in place of ``x2``."""
+        b1, bn1 = self._range(b, pin, None)
+        b2r, bn2 = other._range(b2, pin, None)
+        if bn1 == 0.0 or bn2 == 0.0 or "cg" != self.method or "cg" != other.method:
+            return self.solve(a, b, x0, pin), self._solve_shared(other, a, b2, x02, pin)
+        self._ready(a)
+        other.share(self, a)
+        ml = self.ml
+        t0 = time.perf_counter()
+        a = a.tocsr()
+        bb = np.stack([b1, b2r])
+        xx = np.zeros_like(bb)
+        for k, guess in enumerate((x0, x02)):
+            if guess is not None:
+                xx[k] = guess
+        its, ress = _pcg(a.indptr, a.indices, np.asarray(a.data, dtype=float), bb, xx,
+                         np.array([self.rtol, other.rtol]),
+                         np.array([self.maxiter, other.maxiter]), self.m,
+                         nb.get_num_threads())
+        self.stats["solve_s"] += time.perf_counter() - t0
+        x = self._finish(a, b1, xx[0], int(its[0]), float(ress[0]))
+        if self.ml is not ml:
+            # this solve's bookkeeping set the hierarchy up anew (or dropped it): the
+            # second solve, in sequence, would have used the new one
+            return x, self._solve_shared(other, a, b2, x02, pin)
+        try:
+            return x, other._finish(a, b2r, xx[1], int(its[1]), float(ress[1]))
+        except SolveFailed as exc:
+            return x, exc
+
+    def _solve_shared(self, other, a, b, x0, pin):
+        other.share(self, a)
+        try:
+            return other.solve(a, b, x0=x0, pin=pin)
+        except SolveFailed as exc:
+            return exc
+
+    @staticmethod
+    def _range(b, pin, null):
+        """``b`` projected onto the range of a pinned pure-Neumann operator (see
+        :meth:`solve`), and its norm."""
         if pin >= 0:
             if null is None:
                 b = b - b.mean()
             else:
                 b = b - null * (_dot(null, b) / _dot(null, null))
             b[pin] = 0.0
-        bnorm = math.sqrt(_dot(b, b))
-        if bnorm == 0.0:
-            return np.zeros_like(b)
+        return b, math.sqrt(_dot(b, b))
+
+    def _ready(self, a):
+        """The hierarchy for ``a``: set up, or its operators refreshed, when due."""
         if self.ml is None or self.ml.levels[0].A.shape != a.shape:
             self._setup(a)
         elif self._refresh_due:
             self._refresh(a)
-        x, it, res = self._cg(a, b, x0)
+
+    def _finish(self, a, b, x, it, res):
+        """After a CG run: a rebuild and a second run if it did not converge, the
+        hierarchy's ageing, the counts; raises :class:`SolveFailed` on failure."""
         if res > self.rtol:
             # not converged within maxiter with the old hierarchy: rebuild and go on
             self._setup(a)
@@ -728,10 +879,15 @@ class AMGSolver:
         t0 = time.perf_counter()
         a = a.tocsr()
         x = np.zeros(b.shape[0]) if x0 is None else np.array(x0, dtype=float)
-        krylov = _pcg if self.method == "cg" else _pbicgstab
-        it, res = krylov(a.indptr, a.indices, np.asarray(a.data, dtype=float),
-                         np.ascontiguousarray(b, dtype=float),
-                         x, self.rtol, self.maxiter, self.m, nb.get_num_threads())
+        args = (a.indptr, a.indices, np.asarray(a.data, dtype=float))
+        b = np.ascontiguousarray(b, dtype=float)
+        if self.method == "cg":
+            it, res = _pcg(*args, b.reshape(1, -1), x.reshape(1, -1), np.array([self.rtol]),
+                           np.array([self.maxiter]), self.m, nb.get_num_threads())
+            it, res = it[0], res[0]
+        else:
+            it, res = _pbicgstab(*args, b, x, self.rtol, self.maxiter, self.m,
+                                 nb.get_num_threads())
         self.stats["solve_s"] += time.perf_counter() - t0
         return x, int(it), float(res)
 
@@ -753,7 +909,9 @@ def _flatten(ml):
             idx_off[k + 1] = idx_off[k] + m.nnz
         # ptr_off[k] .. ptr_off[k] + rows: level k's indptr (rows + 1 entries)
         ptr = np.concatenate([m.indptr.astype(np.int64) for m in mats])
-        idx = np.concatenate([m.indices.astype(np.int64) for m in mats])
+        # column numbers fit in 32 bits (the rows' pointers stay 64-bit): a quarter less
+        # memory traffic per entry in every V-cycle sweep than int64 indices
+        idx = np.concatenate([m.indices.astype(np.int32) for m in mats])
         val = np.concatenate([np.asarray(m.data, dtype=float) for m in mats])
         return ptr, idx, val, ptr_off, idx_off
 
@@ -765,4 +923,4 @@ def _flatten(ml):
     tot = int(vo[-1])
     # level k's indptr starts at ptr_off[k] (its rows follow from vo)
     return (nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv,
-            np.zeros(tot), np.zeros(tot), np.zeros(tot))
+            np.zeros((2, tot)), np.zeros((2, tot)), np.zeros((2, tot)))   # two columns' scratch

@@ -326,3 +326,44 @@ def test_threaded_solve_converges_like_the_serial_one():
         assert np.linalg.norm(a @ sol - rhs) <= 1e-10 * np.linalg.norm(rhs) * 1.01
     assert abs(it2 - it1) <= max(2, it1 // 5)
     np.testing.assert_allclose(x2, x1, rtol=0, atol=1e-8 * np.abs(x1).max())
+
+
+def test_paired_solve_equals_two_solves_in_sequence(make_cloud):
+    # the volume relaxation's potential is solved beside the pressure in one CG run; each
+    # column must come out bit for bit as its own solve, with the same counts
+    c = make_cloud(24, jitter=0.1, seed=31, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    b1 = -c.vol * lap_wave(c.x)
+    b2 = -c.vol * np.cos(2 * np.pi * c.x[:, 0])
+    g1 = 0.01 * np.sin(3 * c.x[:, 1])
+    seq, seq_other = AMGSolver("p", rtol=1e-10), AMGSolver("v", rtol=1e-6)
+    x1 = seq.solve(a, b1, x0=g1, pin=0)
+    seq_other.share(seq, a)
+    x2 = seq_other.solve(a, b2, pin=0)
+    fused, fused_other = AMGSolver("p", rtol=1e-10), AMGSolver("v", rtol=1e-6)
+    y1, y2 = fused.solve_pair(a, b1, g1, fused_other, b2, None, pin=0)
+    np.testing.assert_array_equal(y1, x1)
+    np.testing.assert_array_equal(y2, x2)
+    for s, t in ((seq, fused), (seq_other, fused_other)):
+        assert s.stats["last_iterations"] == t.stats["last_iterations"] > 0
+        assert s.stats["rebuilds"] == t.stats["rebuilds"]
+    # the looser column stopped earlier and was left alone while the other went on
+    assert fused_other.stats["last_iterations"] < fused.stats["last_iterations"]
+
+
+def test_paired_solve_returns_the_second_failure_and_raises_the_first(make_cloud):
+    a = sp.csr_matrix(np.diag(np.r_[np.ones(60), -np.ones(60)]) + 0.01)
+    b = np.linspace(1.0, 2.0, 120)
+    s, v = AMGSolver("pressure", rtol=1e-12, maxiter=2), AMGSolver("volume", rtol=1e-12,
+                                                                     maxiter=2)
+    with pytest.raises(SolveFailed, match="pressure solve did not converge"):
+        s.solve_pair(a, b, None, v, b, None)
+    # the second solver may not iterate (maxiter 0), so it cannot converge: its failure
+    # comes back in place of its solution, the first's solution is kept
+    c = make_cloud(20, jitter=0.1, seed=32, periodic=True)
+    m, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    rhs = -c.vol * lap_wave(c.x)
+    s, v = AMGSolver("pressure", rtol=1e-10), AMGSolver("volume", rtol=1e-12, maxiter=0)
+    x, y = s.solve_pair(m, rhs, None, v, rhs, None, pin=0)
+    np.testing.assert_allclose(x, AMGSolver(rtol=1e-10).solve(m, rhs, pin=0), atol=1e-8)
+    assert isinstance(y, SolveFailed) and y.name == "volume"

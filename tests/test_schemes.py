@@ -228,6 +228,29 @@ def test_volume_relaxation_is_a_rate():
     assert old_fine < 0.75 * old_coarse, (old_fine, old_coarse)      # 0.41 and 0.64
 
 
+def test_relaxation_solved_beside_the_pressure_changes_no_bit(monkeypatch):
+    """`balanced` solves the relaxation potential in the pressure's CG run; a run must be
+    bit for bit the one with the two solves in sequence."""
+    from sphframe.poisson import AMGSolver
+
+    def run():
+        sim = Simulation(cases.get("laplace").scene(20))
+        for _ in range(12):
+            sim.step()
+        st = sim.state
+        return st.x.copy(), st.v.copy(), st.p.copy(), st["volume_potential"].copy()
+
+    fused = run()
+    assert np.abs(fused[3]).max() > 0.0                 # the relaxation did act
+
+    def in_sequence(self, a, b, x0, other, b2, x02, pin=-1):
+        return self.solve(a, b, x0, pin), self._solve_shared(other, a, b2, x02, pin)
+
+    monkeypatch.setattr(AMGSolver, "solve_pair", in_sequence)
+    for u, w in zip(fused, run(), strict=True):
+        np.testing.assert_array_equal(u, w)
+
+
 @pytest.mark.parametrize("kw, words", [
     ({"volume_relaxation_time": 0.0}, ["volume_relaxation_time = 0.0", "(0, inf)"]),
     ({"volume_relaxation_time": -1.0}, ["volume_relaxation_time = -1.0", "(0, inf)"]),

@@ -85,6 +85,7 @@ class BalancedScheme(Scheme):
         self._ap = np.zeros((nf, st.dim))
         self._acc_bal = np.zeros((nf, st.dim))
         self._dr_vol = np.zeros((nf, st.dim))
+        self._volume_solution = None
         self._dist = np.full(nf, np.inf)
         self.ppe = AMGSolver("pressure", rtol=sc.meta.get("ppe_rtol", 1e-8))
         self.volume_solver = AMGSolver("volume relaxation",
@@ -129,12 +130,12 @@ class BalancedScheme(Scheme):
         # pressure projection at x* (eq. 21-22)
         nb = m.geometry()
         sw.lap()
-        a, inv_acc = self.solve_pressure(nb, dt, sw)
+        beta = self.relaxation_fraction(dt, dt_natural)
+        a, inv_acc = self.solve_pressure(nb, dt, sw, relax=beta)
         abal = self._acc_bal
         drv = None
-        beta = self.relaxation_fraction(dt, dt_natural)
         if beta > 0.0:
-            drv = self.volume_displacement(nb, a, inv_acc, beta)
+            drv = self.volume_displacement(nb, a, inv_acc, beta, self._volume_solution)
         sw.lap("volume_relaxation")
         op.gradient(st, nb, st.p, self._ap, weights=inv_acc, sign=-1.0)
         v[:nf] += dt * (self._ap + abal)
@@ -148,10 +149,13 @@ class BalancedScheme(Scheme):
         hook.sph_after_step(state=st, nbrs=nb)
         sw.lap("update")
 
-    def solve_pressure(self, nb, tau, sw):
+    def solve_pressure(self, nb, tau, sw, relax=0.0):
         """The pressure that makes ``state.v`` divergence-free at the positions of ``nb``
         over the step ``tau`` (``L p = div v / tau`` plus the balanced forces' source,
         whose accelerations it leaves in ``self._acc_bal``), into ``state.p``, gauged.
+        With ``relax > 0`` the volume relaxation's potential for that fraction is solved
+        with it, on the same matrix in the same CG run (:meth:`AMGSolver.solve_pair`), and
+        left in ``self._volume_solution`` (or the :class:`SolveFailed` of its solve).
         Returns the matrix and the corrector's pair coefficients (a reused buffer)."""
         st = self.state
         nf = st.n_fluid
@@ -167,7 +171,14 @@ class BalancedScheme(Scheme):
             st._quantities["projection_coefficients"] = inv_rho
         rhs = -st.vol[:nf] * src
         sw.lap("ppe_assemble")
-        p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
+        if relax > 0.0:
+            vs = self.volume_solver
+            phi = st["volume_potential"]
+            p, self._volume_solution = self.ppe.solve_pair(
+                a, rhs, st.p[:nf] - st.p[0], vs, -st.vol[:nf] * self.volume_source(relax),
+                phi[:nf] - phi[0], pin=0)
+        else:
+            p = self.ppe.solve(a, rhs, x0=st.p[:nf] - st.p[0], pin=0)
         st.p[:nf] = p - self.gauge(p)
         sw.lap("ppe_solve")
         return a, inv_acc
@@ -224,13 +235,19 @@ class BalancedScheme(Scheme):
             return self._beta * dt / dt_natural
         return 0.0
 
-    def volume_displacement(self, nb, a, inv_rho, beta):
+    def volume_source(self, beta):
+        """The right-hand side ``beta (psi0 - psi) / psi`` of the volume relaxation."""
+        psi = self.model.psi
+        return beta * (self.model.psi0 - psi) / psi
+
+    def volume_displacement(self, nb, a, inv_rho, beta, solution=None):
         """Displacement relaxing the number density by ``beta`` of its error (at ``x*``).
 
         Solves ``L phi = beta (psi0 - psi) / psi`` with the pressure matrix ``a`` (and its
         AMG hierarchy) and returns ``-grad phi / rho`` in the projection's gradient form:
         the displacement a pressure ``phi / dt^2`` would cause, without the pressure and
-        without the velocity.
+        without the velocity. ``solution``: ``phi`` (or the solve's :class:`SolveFailed`)
+        when it was solved with the pressure already.
 
         The relaxation is a correction, not part of the equations: where its solve does
         not converge (particles clustered where a bubble breaks up) the step goes on
@@ -238,15 +255,18 @@ class BalancedScheme(Scheme):
         """
         st = self.state
         nf = st.n_fluid
-        psi = self.model.psi
-        src = beta * (self.model.psi0 - psi) / psi
-        vs = self.volume_solver
-        vs.share(self.ppe, a)                       # same matrix: share the hierarchy
         phi = st["volume_potential"]
-        try:
-            sol = vs.solve(a, -st.vol[:nf] * src, x0=phi[:nf] - phi[0], pin=0)
-        except SolveFailed as exc:
-            log.info("step %d: volume relaxation skipped (%s)", st.step + 1, exc)
+        sol = solution
+        if sol is None:
+            vs = self.volume_solver
+            vs.share(self.ppe, a)                       # same matrix: share the hierarchy
+            try:
+                sol = vs.solve(a, -st.vol[:nf] * self.volume_source(beta),
+                               x0=phi[:nf] - phi[0], pin=0)
+            except SolveFailed as exc:
+                sol = exc
+        if isinstance(sol, SolveFailed):
+            log.info("step %d: volume relaxation skipped (%s)", st.step + 1, sol)
             self.relaxation_skipped += 1
             self._dr_vol[:] = 0.0
             return self._dr_vol
