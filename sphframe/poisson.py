@@ -311,6 +311,55 @@ def _gauss_seidel(ptr, idx, val, b, x, forward, work, nt=1):
         _relax_row(ptr, idx, val, b, x, x, t if forward else n - 1 - t, 0, n)
 
 
+@nb.njit(parallel=True, cache=True)
+def _axpy_threads(y, a, x, c):
+    for i in nb.prange(y.shape[1]):
+        y[c, i] += a * x[c, i]
+
+
+@nb.njit(cache=True)
+def _axpy(y, a, x, c, nt=1):
+    """``y[c] += a x[c]`` (the vector updates of CG and the V-cycle, threaded like the
+    products; elementwise, so the bits do not depend on the threads)."""
+    if _parallel(y.shape[1], nt):
+        _axpy_threads(y, a, x, c)
+        return
+    for i in range(y.shape[1]):
+        y[c, i] += a * x[c, i]
+
+
+@nb.njit(parallel=True, cache=True)
+def _xpay_threads(y, a, x, c):
+    for i in nb.prange(y.shape[1]):
+        y[c, i] = x[c, i] + a * y[c, i]
+
+
+@nb.njit(cache=True)
+def _xpay(y, a, x, c, nt=1):
+    """``y[c] = x[c] + a y[c]``."""
+    if _parallel(y.shape[1], nt):
+        _xpay_threads(y, a, x, c)
+        return
+    for i in range(y.shape[1]):
+        y[c, i] = x[c, i] + a * y[c, i]
+
+
+@nb.njit(parallel=True, cache=True)
+def _copy_threads(y, x, c):
+    for i in nb.prange(y.shape[1]):
+        y[c, i] = x[c, i]
+
+
+@nb.njit(cache=True)
+def _copy(y, x, c, nt=1):
+    """``y[c] = x[c]`` over ``y``'s length."""
+    if _parallel(y.shape[1], nt):
+        _copy_threads(y, x, c)
+        return
+    for i in range(y.shape[1]):
+        y[c, i] = x[c, i]
+
+
 @nb.njit(cache=True)
 def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
             cinv, xs, bs, ws, nt=1):
@@ -319,8 +368,7 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
     m = r.shape[0]
     n0 = vo[1] - vo[0]
     for c in range(m):
-        for q in range(n0):
-            bs[c, q] = r[c, q]
+        _copy(bs[:, :n0], r, c, nt)
     for lv in range(nlev - 1):
         a0, a1 = vo[lv], vo[lv + 1]
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
@@ -331,8 +379,7 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         _gauss_seidel(A[0], A[1], A[2], b, x, True, w, nt)
         _spmv(A[0], A[1], A[2], x, w, nt)
         for c in range(m):
-            for q in range(a1 - a0):
-                w[c, q] = b[c, q] - w[c, q]
+            _xpay(w, -1.0, b, c, nt)        # w = b - w
         R = (rp[rpo[lv]:rpo[lv] + vo[lv + 2] - a1 + 1], ri[rio[lv]:rio[lv + 1]],
              rv[rio[lv]:rio[lv + 1]])
         _spmv(R[0], R[1], R[2], w, bs[:, a1:vo[lv + 2]], nt)
@@ -351,13 +398,11 @@ def _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, 
         _spmv(P[0], P[1], P[2], xs[:, a1:vo[lv + 2]], w, nt)
         x = xs[:, a0:a1]
         for c in range(m):
-            for q in range(a1 - a0):
-                x[c, q] += w[c, q]
+            _axpy(x, 1.0, w, c, nt)
         A = (ap[apo[lv]:apo[lv] + a1 - a0 + 1], ai[aio[lv]:aio[lv + 1]], av[aio[lv]:aio[lv + 1]])
         _gauss_seidel(A[0], A[1], A[2], bs[:, a0:a1], x, False, w, nt)   # w is free again
     for c in range(m):
-        for q in range(n0):
-            z[c, q] = xs[c, q]
+        _copy(z, xs, c, nt)
 
 
 @nb.njit(parallel=True, cache=True)
@@ -396,9 +441,9 @@ def _residual(ptr, idx, val, b, x, r, nt=1):
     m, n = b.shape
     bn = np.empty(m)
     for c in range(m):
+        _xpay(r, -1.0, b, c, nt)            # r = b - A x
         s = 0.0
-        for i in range(n):
-            r[c, i] = b[c, i] - r[c, i]
+        for i in range(n):                  # in order, whatever the threads
             s += b[c, i] * b[c, i]
         bn[c] = np.sqrt(s)
     return bn
@@ -446,9 +491,8 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
                     active[c] = False       # not positive definite (or breakdown)
                     continue
                 alpha = rz[c] / pq[c]
-                for i in range(n):
-                    x[c, i] += alpha * p[c, i]
-                    r[c, i] -= alpha * q[c, i]
+                _axpy(x, alpha, p, c, nt)
+                _axpy(r, -alpha, q, c, nt)
                 it[c] += 1
             rn = np.sqrt(_dots(r, r, nt))
             for c in range(m):
@@ -467,8 +511,7 @@ def _pcg(ptr, idx, val, b, x, rtol, maxiter, h, nt=1):
                     continue
                 beta = rz_new[c] / rz[c]
                 rz[c] = rz_new[c]
-                for i in range(n):
-                    p[c, i] = z[c, i] + beta * p[c, i]
+                _xpay(p, beta, z, c, nt)
     _residual(ptr, idx, val, b, x, q, nt)
     return it, np.sqrt(_dots(q, q, nt)) / bn
 
