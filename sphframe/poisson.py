@@ -456,6 +456,8 @@ def _precondition(r, z, h, nt=1):
     nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv, xs, bs, \
         ws = h
     m = r.shape[0]
+    if xs.shape[0] < m:
+        raise ValueError("V-cycle: the hierarchy's scratch has fewer columns than the vectors")
     _vcycle(r, z, nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio,
             cinv, xs[:m], bs[:m], ws[:m], nt)
 
@@ -835,6 +837,12 @@ class AMGSolver:
         self._ready(a)
         other.share(self, a)
         ml = self.ml
+        if self.m[-1].shape[0] < 2:
+            # scratch for two columns on every level (grown once; one-column solves use
+            # its first row)
+            tot = self.m[-1].shape[1]
+            self.m = self.m[:-3] + tuple(np.zeros((2, tot)) for _ in range(3))
+            other.m = self.m
         t0 = time.perf_counter()
         a = a.tocsr()
         bb = np.stack([b1, b2r])
@@ -966,4 +974,4 @@ def _flatten(ml):
     tot = int(vo[-1])
     # level k's indptr starts at ptr_off[k] (its rows follow from vo)
     return (nlev, vo, ap, ai, av, apo, aio, pp, pi, pv, ppo, pio, rp, ri, rv, rpo, rio, cinv,
-            np.zeros((2, tot)), np.zeros((2, tot)), np.zeros((2, tot)))   # two columns' scratch
+            np.zeros((1, tot)), np.zeros((1, tot)), np.zeros((1, tot)))   # one column's scratch
