@@ -105,8 +105,10 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if any(not r > 1.0 for r in a.r_dx):
         raise SystemExit(f"--r-dx must be > 1 (particles per drop radius), got {a.r_dx}")
-    if any(sp not in ("band", "fringe") for sp in a.spread):
-        raise SystemExit(f"--spread must be band or fringe, got {a.spread}")
+    from sphframe.plugins.surface_tension import SPREADS
+
+    if any(sp not in SPREADS for sp in a.spread):
+        raise SystemExit(f"--spread must be one of {', '.join(SPREADS)}, got {a.spread}")
     for dim in a.dim:
         if dim not in (2, 3):
             raise SystemExit(f"--dim must be 2 or 3, got {dim}")

@@ -145,6 +145,73 @@ def curvature(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa):
 
 
 @nb.njit(parallel=True, cache=True)
+def curvature_at_interface(offsets, j, w, w0, kappa, colour, weight, n_fluid, out, fitted):
+    """The curvature of the interface (the ``C = 1/2`` level) near each particle: a
+    weighted linear fit ``kappa_j ~ a + b (C_j - 1/2)`` over the particle and its fluid
+    neighbours with a reliable curvature (weights ``W_ij weight_j``, ``weight`` = ``|grad
+    C|`` where the normal is reliable, 0 elsewhere), ``out_i = a``. Across the band each
+    level set of C has its own curvature (a sphere's 2 / rho); the fit reads the one of
+    the interface, so that every particle of the band carries the same value along a
+    normal. Where the colours of the weighted neighbours hardly differ (the fit is
+    degenerate) or do not reach both sides of ``C = 1/2`` the weighted mean, and
+    ``fitted`` 0 (1 where fitted); 0 where no neighbour has a reliable curvature."""
+    for i in nb.prange(n_fluid):
+        a = w0 * weight[i]
+        u = colour[i] - 0.5
+        s0 = a
+        s1 = a * u
+        s2 = a * u * u
+        t0 = a * kappa[i]
+        t1 = a * u * kappa[i]
+        ulo = u if a > 0.0 else 1.0
+        uhi = u if a > 0.0 else -1.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                continue
+            a = w[k] * weight[jj]
+            if a == 0.0:
+                continue
+            u = colour[jj] - 0.5
+            s0 += a
+            s1 += a * u
+            s2 += a * u * u
+            t0 += a * kappa[jj]
+            t1 += a * u * kappa[jj]
+            ulo = min(ulo, u)
+            uhi = max(uhi, u)
+        if s0 <= 0.0:
+            out[i] = 0.0
+            continue
+        det = s0 * s2 - s1 * s1
+        if not (ulo < 0.0 < uhi) or det <= 1e-3 * s0 * s2:
+            out[i] = t0 / s0
+            fitted[i] = 0
+        else:
+            out[i] = (t0 * s2 - t1 * s1) / det
+            fitted[i] = 1
+
+
+@nb.njit(parallel=True, cache=True)
+def extend_fitted(offsets, j, w, kappa_fit, fitted, n_fluid, out):
+    """A particle whose neighbourhood does not reach the interface (``fitted`` 0) takes
+    the kernel-weighted mean of its fitted neighbours' interface curvature, if it has
+    any; ``out`` is a copy of ``kappa_fit`` elsewhere."""
+    for i in nb.prange(n_fluid):
+        if fitted[i] == 1:
+            out[i] = kappa_fit[i]
+            continue
+        num = 0.0
+        den = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj < n_fluid and fitted[jj] == 1:
+                num += w[k] * kappa_fit[jj]
+                den += w[k]
+        out[i] = num / den if den > 0.0 else kappa_fit[i]
+
+
+@nb.njit(parallel=True, cache=True)
 def normal_weights(grad, valid, n_fluid, out):
     """``|grad C|`` where the normal is reliable, 0 elsewhere: the weights of the
     curvature's spreading over the band (a Shepard interpolation of the reliable values).

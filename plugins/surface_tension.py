@@ -53,6 +53,23 @@ static jumps (``laplace`` +1.47 % against +1.17 %, ``laplace-3d`` +2.95 % agains
 1.07-1.20 of Taylor's D (r = 6 dx). So ``band`` stays the default and ``fringe`` is the
 choice for the deformation of drops at moderate density ratios.
 
+``spread="interface"`` gives every particle of the band the curvature of the interface
+itself, the ``C = 1/2`` level. Across the band each level set of C has its own curvature
+(a sphere's ``2 / rho``): on the ``laplace-3d`` drop (r = 8 dx) ``band`` leaves 1.21 x
+2/r at 0.65 r and 0.89 at 1.27 r. The balanced projection integrates the curvature over
+the colour's rise, ``int gamma kappa dC``, so that variation lifts the static jump
+(``laplace-3d`` +2.27 %, where the ``|grad C|``-weighted curvature is only +0.3 % off).
+``interface`` fits ``kappa_j ~ a + b (C_j - 1/2)`` over each particle's reliable
+neighbours (weights ``W_ij |grad C_j|``) and keeps ``a``, where the neighbourhood reaches
+both sides of ``C = 1/2``; a particle whose neighbourhood does not takes the mean of its
+fitted neighbours' values. Measured with it at each case's default (README, "Curvature
+across the band"): ``laplace`` +0.78 %, ``laplace-3d`` +0.92 % (passes its 2 %), Hysing's
+five metrics all closer to the reference; but the circulating ``ehd-drop`` cases read
+1.13-1.30 of Feng's D (against 0.97-1.30 with ``band``, larger at the smallest Ca_E), the
+coarse light drop's spurious capillary number reaches 0.038 (0.022), and the
+``|grad C|``-weighted P2 curvature of a deformed drop is 2-7 % lower. So ``band`` stays
+the default.
+
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves
 the mass of both sides; :func:`sphframe.timestep.interface_density`). It had ``rho_min``,
@@ -75,15 +92,23 @@ import numpy as np
 from sphframe import diagnostics as dg
 from sphframe import operators as op
 from sphframe.hookspecs import hookimpl
+from sphframe.kernel import w0
 from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_flag, check_number
 from sphframe.state import FieldSpec
 from sphframe.timestep import interface_density
 
-from ._surface_tension_kernels import csf_acceleration, curvature, normal_weights, unit_normals
+from ._surface_tension_kernels import (
+    csf_acceleration,
+    curvature,
+    curvature_at_interface,
+    extend_fitted,
+    normal_weights,
+    unit_normals,
+)
 
 #: how the curvature is spread over the band (see the module notes)
-SPREADS = ("band", "fringe")
+SPREADS = ("band", "fringe", "interface")
 
 
 class SurfaceTension(Plugin):
@@ -106,7 +131,9 @@ class SurfaceTension(Plugin):
             raise ValueError(f"surface_tension: spread must be one of {list(SPREADS)} ('band': "
                              f"every band particle takes the |grad C|-weighted mean of the "
                              f"reliable curvatures nearby; 'fringe': a particle with a "
-                             f"reliable normal keeps its own), got {spread!r}")
+                             f"reliable normal keeps its own; 'interface': every band "
+                             f"particle takes the curvature of the C = 1/2 level nearby), "
+                             f"got {spread!r}")
         self.spread = spread
 
     def params(self):
@@ -147,6 +174,8 @@ class SurfaceTension(Plugin):
         self._valid = np.zeros(nf, dtype=np.int64)
         self._reliable = np.zeros(nf, dtype=np.bool_)
         self._kraw = np.zeros(nf)
+        self._kfit = np.zeros(nf)
+        self._fitted = np.zeros(nf, dtype=np.int8)
         rho = np.array([f.rho for f in scene.fluids])
         self._rho_mean = interface_density(scene)
         # the force's density: the two phases' mean (Brackbill) or the particle's own
@@ -170,7 +199,14 @@ class SurfaceTension(Plugin):
                   state["normal"], self._valid, nf, self._kraw)
         # spread over the band: the |grad C|-weighted mean of the reliable curvatures
         normal_weights(grad, self._valid, nf, self._weight)
-        op.shepard(state, nbrs, self._kraw, state["curvature"], weights=self._weight)
+        if self.spread == "interface":
+            curvature_at_interface(nbrs.offsets, nbrs.j, nbrs.w, w0(state.h, state.dim),
+                                   self._kraw, col, self._weight, nf, self._kfit,
+                                   self._fitted)
+            extend_fitted(nbrs.offsets, nbrs.j, nbrs.w, self._kfit, self._fitted, nf,
+                          state["curvature"])
+        else:
+            op.shepard(state, nbrs, self._kraw, state["curvature"], weights=self._weight)
         if self.spread == "fringe":
             np.equal(self._valid, 1, out=self._reliable)
             np.copyto(state["curvature"][:nf], self._kraw, where=self._reliable)

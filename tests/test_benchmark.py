@@ -116,7 +116,7 @@ def test_ehd_traction_of_a_dielectric_drop_converges_to_the_sharp_one():
     ("ehd_traction", ["--r-dx", "0.5"], "--r-dx must be > 1"),
     ("ehd_traction", ["--S", "-1"], "--S must be > 0"),
     ("ehd_traction", ["--force", "jump"], "--force stress or product"),
-    ("csf_curvature", ["--spread", "wide"], "--spread must be band or fringe"),
+    ("csf_curvature", ["--spread", "wide"], "--spread must be one of band, fringe"),
     ("csf_curvature", ["--eps", "1.5"], "--eps must lie in (0, 1)"),
 ])
 def test_static_benchmarks_reject_bad_options_before_running(name, args, needle):

@@ -7,7 +7,7 @@ import pytest
 
 from sphframe import Box, Circle, Fluid, Scene, Simulation, cases
 from sphframe.cases.laplace import laplace_scene, window_mean
-from sphframe.plugins import Walls
+from sphframe.plugins import SurfaceTension, Walls
 
 
 @pytest.fixture(scope="module")
@@ -238,3 +238,39 @@ def test_shifting_at_an_interface_keeps_its_place(mode):
         # tilt (measured: the y shifts' mean is 4 % of the free ones', their largest 19 %)
         assert np.abs(dr[near, 1]).mean() < 0.1 * np.abs(free[near, 1]).mean()
         assert np.abs(dr[near, 0]).max() > 1e-4
+
+
+def _band_curvature(dim, r_dx, spread):
+    """(inner, outer): the mean curvature (over its lattice value, (dim - 1) / r) that
+    ``surface_tension`` puts on the inner (0.75 < C < 0.95) and outer (0.05 < C < 0.25)
+    parts of the band of a lattice circle or sphere at rest."""
+    from sphframe import Sphere
+
+    r = 0.01
+    side = 4 * r
+    centre = (side / 2,) * dim
+    region = Sphere(centre, r) if dim == 3 else Circle(centre, r)
+    sc = Scene(domain=Box(*(side,) * dim), dx=r / r_dx,
+               fluids=[Fluid("b", rho=1.0, mu=0.1), Fluid("d", rho=1.0, mu=0.1, region=region)],
+               physics=[SurfaceTension(1.0, spread=spread)], boundaries=[Walls()],
+               shifting=False)
+    st = Simulation(sc).state
+    nf = st.n_fluid
+    col = st["colour"][:nf]
+    k = st["curvature"][:nf] * r / (dim - 1)
+    return k[(col > 0.75) & (col < 0.95)].mean(), k[(col > 0.05) & (col < 0.25)].mean()
+
+
+@pytest.mark.parametrize("dim, r_dx", [(2, 8.0), (3, 6.0)])
+def test_interface_spreading_carries_the_interfaces_curvature_across_the_band(dim, r_dx):
+    """The level sets of C inside a drop are more curved than its interface, those outside
+    less (a sphere's 2 / rho), and `band` keeps much of that (measured inner / outer:
+    1.086 / 0.958 in 2D at r = 8 dx, 1.144 / 0.940 in 3D at r = 6 dx), which the balanced
+    projection integrates over the colour's rise into a jump above 2 gamma / r (laplace-3d
+    +2.2 %). `interface` reads the interface's own curvature on both sides (1.011 / 1.022,
+    1.025 / 1.032)."""
+    inner, outer = _band_curvature(dim, r_dx, "band")
+    assert inner / outer > 1.1
+    inner, outer = _band_curvature(dim, r_dx, "interface")
+    assert inner / outer == pytest.approx(1.0, abs=0.03)
+    assert inner == pytest.approx(1.0, abs=0.05) and outer == pytest.approx(1.0, abs=0.05)
