@@ -66,9 +66,9 @@ fitted neighbours' values. Measured with it at each case's default (README, "Cur
 across the band"): ``laplace`` +0.78 %, ``laplace-3d`` +0.92 % (passes its 2 %), Hysing's
 five metrics all closer to the reference; but the circulating ``ehd-drop`` cases read
 1.13-1.30 of Feng's D (against 0.97-1.30 with ``band``, larger at the smallest Ca_E), the
-coarse light drop's spurious capillary number reaches 0.038 (0.022), and the
-``|grad C|``-weighted P2 curvature of a deformed drop is 2-7 % lower. So ``band`` stays
-the default.
+sheared drop +27.2 % of D = Ca (+24.9 %), the coarse light drop's spurious capillary
+number reaches 0.038 (0.022), and the ``|grad C|``-weighted P2 curvature of a deformed
+drop is 2-7 % lower. So ``band`` stays the default.
 
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves
