@@ -68,7 +68,10 @@ five metrics all closer to the reference; but the circulating ``ehd-drop`` cases
 1.13-1.30 of Feng's D (against 0.97-1.30 with ``band``, larger at the smallest Ca_E), the
 sheared drop +27.2 % of D = Ca (+24.9 %), the coarse light drop's spurious capillary
 number reaches 0.038 (0.022), and the ``|grad C|``-weighted P2 curvature of a deformed
-drop is 2-7 % lower. So ``band`` stays the default.
+drop is 2-7 % lower. A released ellipse's mode-2 frequency
+(``benchmarks/drop_oscillation.py``) orders the three the same way: at r = 8 dx its
+omega^2 is 2.6 % below ``band``'s with ``interface``, 4.0 % above with ``fringe``, the gaps
+closing with resolution. So ``band`` stays the default.
 
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves

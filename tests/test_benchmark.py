@@ -112,12 +112,26 @@ def test_ehd_traction_of_a_dielectric_drop_converges_to_the_sharp_one():
     assert row["a2_sharp"] == pytest.approx(0.5, rel=1e-12)
 
 
+def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
+    """The 2D drop released as an ellipse (r = 8 dx, eps 0.15, Oh 0.02) oscillates in
+    mode 2 and decays; its frequency, 0.856 of Rayleigh's inviscid one with ``band``
+    (0.894 at 12 dx), sits below it by the viscous shift and the curvature the band loses,
+    so it must lie between 0.8 and 0.95 of it."""
+    row = _bench("drop_oscillation").oscillation(8.0, "band")
+    assert 0.8 < row["omega_ratio"] < 0.95, row
+    # the lattice ellipse starts at the continuous one's (a - b) / (a + b) (0.1376 there)
+    a, b = 1.15, 1 / 1.15
+    assert row["damping"] > 0.0 and row["D0"] == pytest.approx((a - b) / (a + b), abs=2e-3)
+
+
 @pytest.mark.parametrize("name, args, needle", [
     ("ehd_traction", ["--r-dx", "0.5"], "--r-dx must be > 1"),
     ("ehd_traction", ["--S", "-1"], "--S must be > 0"),
     ("ehd_traction", ["--force", "jump"], "--force stress or product"),
     ("csf_curvature", ["--spread", "wide"], "--spread must be one of band, fringe"),
     ("csf_curvature", ["--eps", "1.5"], "--eps must lie in (0, 1)"),
+    ("drop_oscillation", ["--r-dx", "2"], "--r-dx must be >= 4"),
+    ("drop_oscillation", ["--spread", "wide"], "--spread must be one of band, fringe"),
 ])
 def test_static_benchmarks_reject_bad_options_before_running(name, args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")):
