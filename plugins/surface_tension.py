@@ -177,8 +177,9 @@ class SurfaceTension(Plugin):
         self._valid = np.zeros(nf, dtype=np.int64)
         self._reliable = np.zeros(nf, dtype=np.bool_)
         self._kraw = np.zeros(nf)
-        self._kfit = np.zeros(nf)
-        self._fitted = np.zeros(nf, dtype=np.int8)
+        if self.spread == "interface":             # the fit's values and where it applies
+            self._kfit = np.zeros(nf)
+            self._fitted = np.zeros(nf, dtype=np.int8)
         rho = np.array([f.rho for f in scene.fluids])
         self._rho_mean = interface_density(scene)
         # the force's density: the two phases' mean (Brackbill) or the particle's own
