@@ -112,6 +112,17 @@ def test_ehd_traction_of_a_dielectric_drop_converges_to_the_sharp_one():
     assert row["a2_sharp"] == pytest.approx(0.5, rel=1e-12)
 
 
+def test_the_stokes_response_to_a_mode2_force_layer_is_the_exact_one():
+    """A prescribed mode-2 normal force layer (width 0.2 a, r = 6 dx, periodic 8 a square,
+    benchmarks/stokes_response.py): the steady SPH flow's cos 2 theta radial velocity at
+    0.8, 1 and 1.2 a is that of the exact periodic Stokes solution of the same force
+    (1.02 / 1.08 / 1.03 measured) within 10 %; the box and the spread keep the exact one
+    below the sharp unbounded layer's F0 a / (6 mu)."""
+    row = _bench("stokes_response").layer(6.0)
+    assert all(abs(q - 1.0) < 0.1 for q in row["ratio_sph_exact"]), row
+    assert 0.8 < row["exact_over_sharp_unbounded"] < 0.95, row
+
+
 def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
     """The 2D drop released as an ellipse (r = 8 dx, eps 0.15, Oh 0.02) oscillates in
     mode 2 and decays; its frequency, 0.856 of Rayleigh's inviscid one with ``band``
@@ -132,6 +143,8 @@ def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
     ("csf_curvature", ["--eps", "1.5"], "--eps must lie in (0, 1)"),
     ("drop_oscillation", ["--r-dx", "2"], "--r-dx must be >= 4"),
     ("drop_oscillation", ["--spread", "wide"], "--spread must be one of band, fringe"),
+    ("stokes_response", ["--mode", "lattice"], "--mode must be layer or capillary"),
+    ("stokes_response", ["--eps", "0.9"], "--eps must lie in (0, 0.5]"),
 ])
 def test_static_benchmarks_reject_bad_options_before_running(name, args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")):

@@ -1,0 +1,178 @@
+"""The solver's Stokes response to an interface-like force, against the exact one.
+
+A drop's steady deformation is a balance of two flows at its interface: the imposed one
+and the one its capillary force drives. This script checks the second link on its own, in
+a doubly periodic square of side ``L`` (in units of the radius a), where the exact Stokes
+flow of any force field follows from its Fourier transform,
+``u_k = (I - k k / k^2) f_k / (mu k^2)``.
+
+``--mode layer``: a prescribed force ``f = F0 cos(2 theta) g(r - a) e_r``, ``g`` a
+normalised Gaussian of width ``eps`` (a mode-2 normal force spread across an interface
+the way CSF spreads it), on one fluid, no surface tension, run to steady state. The SPH
+velocity's mode-2 radial part ``u_r(r) cos 2 theta`` at r = 0.8, 1 and 1.2 a is compared
+with the exact periodic solution of the same force (a 512-point-per-a-free grid), and
+the exact one with the sharp unbounded layer's ``F0 a / (6 mu)`` (the box and the spread).
+
+``--mode capillary``: an ellipse ``r ~ a (1 + delta cos 2 theta)`` relaxing under surface
+tension with a large viscosity (Oh = mu / sqrt(rho gamma a) = 30: quasi-static), CSF added
+as a body force (``balanced=False``) so that the force field is the plugin's
+``gamma kappa grad C``. After ten viscous times the SPH velocity is compared with the
+exact periodic Stokes flow of that same force field (sampled on the particle lattice),
+and the relaxation rate each drives, ``-u_r(a) / (a D)`` with D the drop's second-moment
+deformation, with the 2D Stokes rate ``gamma / (2 mu a)`` of a sharp interface unbounded.
+
+    python benchmarks/stokes_response.py --mode layer capillary --r-dx 6 10
+
+One JSON line per (mode, r/dx).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+
+def _mode2_radial(x, v, centre, q, a=1.0, width=0.1):
+    """Amplitude of ``cos 2 theta`` in the radial velocity on the ring ``|r - q a| < width a``."""
+    d = x - centre
+    r = np.hypot(d[:, 0], d[:, 1])
+    th = np.arctan2(d[:, 1], d[:, 0])
+    s = np.abs(r - q * a) < width * a
+    ur = (v[s, 0] * d[s, 0] + v[s, 1] * d[s, 1]) / r[s]
+    basis = np.c_[np.cos(2 * th[s]), np.sin(2 * th[s])]
+    return float(np.linalg.lstsq(basis, ur, rcond=None)[0][0])
+
+
+def periodic_stokes(fx, fy, side, mu):
+    """The exact Stokes velocity of a periodic force sampled on an N x N grid."""
+    n = fx.shape[0]
+    k = 2 * np.pi * np.fft.fftfreq(n, side / n)
+    kx, ky = np.meshgrid(k, k, indexing="ij")
+    k2 = kx * kx + ky * ky
+    k2[0, 0] = 1.0
+    gx, gy = np.fft.fft2(fx), np.fft.fft2(fy)
+    dot = (kx * gx + ky * gy) / k2
+    ux, uy = (gx - kx * dot) / (mu * k2), (gy - ky * dot) / (mu * k2)
+    ux[0, 0] = uy[0, 0] = 0.0
+    return np.real(np.fft.ifft2(ux)), np.real(np.fft.ifft2(uy))
+
+
+def layer_force(x, centre, f0, eps, a=1.0):
+    d = x - centre
+    r = np.hypot(d[:, 0], d[:, 1])
+    th = np.arctan2(d[:, 1], d[:, 0])
+    g = np.exp(-0.5 * ((r - a) / eps) ** 2) / (np.sqrt(2 * np.pi) * eps)
+    fr = f0 * np.cos(2 * th) * g / np.maximum(r, 1e-12)
+    return np.c_[fr * d[:, 0], fr * d[:, 1]]
+
+
+def layer(r_dx, side=8.0, eps=0.2, mu=1.0, f0=1e-3):
+    from sphframe import Box, Fluid, Scene, Simulation
+    from sphframe.hookspecs import hookimpl
+    from sphframe.plugin import Plugin
+    from sphframe.plugins import Periodic
+
+    centre = np.array([side / 2, side / 2])
+
+    class Layer(Plugin):
+        """The prescribed force, as an acceleration (rho = 1)."""
+        name = "force_layer"
+        dimensions = (2,)
+
+        @hookimpl
+        def sph_forces(self, state, acc):
+            acc += layer_force(state.x[:state.n_fluid], centre, f0, eps)
+
+    scene = Scene(domain=Box(side, side), dx=1.0 / r_dx, fluids=[Fluid("f", rho=1.0, mu=mu)],
+                  physics=["viscosity", Layer()], boundaries=[Periodic("x", "y")],
+                  shifting=False)
+    sim = Simulation(scene, threads=1)
+    st = sim.state
+    t_end = 4.0 * side ** 2 / (4 * np.pi ** 2 * mu)     # four decay times of the box's mode
+    sim.run(t_end)
+    nf = st.n_fluid
+    n = 512
+    g = (np.arange(n) + 0.5) * side / n
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    grid = np.c_[gx.ravel(), gy.ravel()]
+    f = layer_force(grid, centre, f0, eps)
+    ux, uy = periodic_stokes(f[:, 0].reshape(n, n), f[:, 1].reshape(n, n), side, mu)
+    exact_v = np.c_[ux.ravel(), uy.ravel()]
+    qs = (0.8, 1.0, 1.2)
+    sph = [_mode2_radial(st.x[:nf], st.v[:nf], centre, q) for q in qs]
+    exact = [_mode2_radial(grid, exact_v, centre, q, width=0.02) for q in qs]
+    return {"mode": "layer", "r_dx": r_dx, "box_over_r": side, "eps": eps, "n_fluid": nf,
+            "steps": st.step, "ratio_sph_exact": [s / e for s, e in zip(sph, exact)],
+            "exact_over_sharp_unbounded": exact[1] / (f0 / (6 * mu))}
+
+
+def capillary(r_dx, side=8.0, mu=30.0, delta=0.1, spread="fringe"):
+    from sphframe import Box, Ellipse, Fluid, Scene, Simulation
+    from sphframe.plugins import Periodic, SurfaceTension
+
+    c = side / 2
+    centre = np.array([c, c])
+    ellipse = Ellipse((c, c), 1.0 + delta, 1.0 / (1.0 + delta))
+    scene = Scene(domain=Box(side, side), dx=1.0 / r_dx,
+                  fluids=[Fluid("bulk", rho=1.0, mu=mu),
+                          Fluid("drop", rho=1.0, mu=mu, region=ellipse)],
+                  physics=["viscosity", SurfaceTension(1.0, spread=spread, balanced=False)],
+                  boundaries=[Periodic("x", "y")], shifting=False)
+    sim = Simulation(scene, threads=1)
+    st = sim.state
+    sim.run(10.0 / mu)                                 # ten viscous times a^2 / nu
+    nf = st.n_fluid
+    x, v = st.x[:nf], st.v[:nf] - st.v[:nf].mean(axis=0)
+    f = st["curvature"][:nf, None] * st["colour_gradient"][:nf]     # gamma = 1, rho = 1
+    n = int(round(side * r_dx))
+    idx = np.floor(x / (side / n)).astype(int) % n                  # still the lattice
+    fx, fy = np.zeros((n, n)), np.zeros((n, n))
+    fx[idx[:, 0], idx[:, 1]], fy[idx[:, 0], idx[:, 1]] = f[:, 0], f[:, 1]
+    ux, uy = periodic_stokes(fx, fy, side, mu)
+    exact_v = np.c_[ux[idx[:, 0], idx[:, 1]], uy[idx[:, 0], idx[:, 1]]]
+    # the drop's deformation (L - B) / (L + B) from its second moments: the cos 2 theta
+    # amplitude delta of its outline to first order
+    d = x[st.phase[:nf] == 1] - centre
+    w = np.sqrt(np.linalg.eigvalsh(np.cov(d.T, bias=True)))
+    deformation = (w[1] - w[0]) / (w[1] + w[0])
+    rate_stokes = 1.0 / (2.0 * mu)                      # gamma / (2 mu a)
+    u_sph = _mode2_radial(x, v, centre, 1.0)
+    u_exact = _mode2_radial(x, exact_v, centre, 1.0)
+    return {"mode": "capillary", "r_dx": r_dx, "box_over_r": side, "spread": spread,
+            "n_fluid": nf, "steps": st.step, "deformation": float(deformation),
+            "ratio_sph_exact": u_sph / u_exact,
+            "field_l2_sph_exact": float(np.linalg.norm(v - exact_v) / np.linalg.norm(exact_v)),
+            "rate_exact_over_stokes": -u_exact / (deformation * rate_stokes),
+            "rate_sph_over_stokes": -u_sph / (deformation * rate_stokes)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mode", nargs="+", default=["layer", "capillary"])
+    ap.add_argument("--r-dx", type=float, nargs="+", default=[6.0, 10.0])
+    ap.add_argument("--eps", type=float, default=0.2,
+                    help="width of the prescribed layer in units of a (mode layer)")
+    ap.add_argument("--box-over-r", type=float, default=8.0)
+    a = ap.parse_args(argv)
+    if any(m not in ("layer", "capillary") for m in a.mode):
+        raise SystemExit(f"--mode must be layer or capillary, got {a.mode}")
+    if any(not r >= 4.0 for r in a.r_dx):
+        raise SystemExit(f"--r-dx must be >= 4 (particles per radius), got {a.r_dx}")
+    if not 0.0 < a.eps <= 0.5:
+        raise SystemExit(f"--eps must lie in (0, 0.5] (units of a), got {a.eps}")
+    if not a.box_over_r >= 4.0:
+        raise SystemExit(f"--box-over-r must be >= 4, got {a.box_over_r}")
+    for mode in a.mode:
+        for r_dx in a.r_dx:
+            t0 = time.perf_counter()
+            row = (layer(r_dx, a.box_over_r, a.eps) if mode == "layer"
+                   else capillary(r_dx, a.box_over_r))
+            row["wall_s"] = round(time.perf_counter() - t0, 2)
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
