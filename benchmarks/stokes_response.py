@@ -10,7 +10,7 @@ flow of any force field follows from its Fourier transform,
 normalised Gaussian of width ``eps`` (a mode-2 normal force spread across an interface
 the way CSF spreads it), on one fluid, no surface tension, run to steady state. The SPH
 velocity's mode-2 radial part ``u_r(r) cos 2 theta`` at r = 0.8, 1 and 1.2 a is compared
-with the exact periodic solution of the same force (a 512-point-per-a-free grid), and
+with the exact periodic solution of the same force (on a 512 x 512 grid), and
 the exact one with the sharp unbounded layer's ``F0 a / (6 mu)`` (the box and the spread).
 
 ``--mode capillary``: an ellipse ``r ~ a (1 + delta cos 2 theta)`` relaxing under surface
