@@ -111,6 +111,7 @@ def layer(r_dx, side=8.0, eps=0.2, mu=1.0, f0=1e-3):
 
 def capillary(r_dx, side=8.0, mu=30.0, delta=0.1, spread="fringe"):
     from sphframe import Box, Ellipse, Fluid, Scene, Simulation
+    from sphframe import diagnostics as dg
     from sphframe.plugins import Periodic, SurfaceTension
 
     c = side / 2
@@ -135,9 +136,8 @@ def capillary(r_dx, side=8.0, mu=30.0, delta=0.1, spread="fringe"):
     exact_v = np.c_[ux[idx[:, 0], idx[:, 1]], uy[idx[:, 0], idx[:, 1]]]
     # the drop's deformation (L - B) / (L + B) from its second moments: the cos 2 theta
     # amplitude delta of its outline to first order
-    d = x[st.phase[:nf] == 1] - centre
-    w = np.sqrt(np.linalg.eigvalsh(np.cov(d.T, bias=True)))
-    deformation = (w[1] - w[0]) / (w[1] + w[0])
+    major, minor, _ = dg.axes(x, st.vol[:nf], st.phase[:nf] == 1)
+    deformation = dg.deformation(major, minor)
     rate_stokes = 1.0 / (2.0 * mu)                      # gamma / (2 mu a)
     u_sph = _mode2_radial(x, v, centre, 1.0)
     u_exact = _mode2_radial(x, exact_v, centre, 1.0)
