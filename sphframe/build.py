@@ -271,7 +271,7 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     """Build the :class:`Model` of ``scene``.
 
     ``fields``: extra :class:`~sphframe.state.FieldSpec` the scheme needs (allocated
-    after the core's, before the plugins'). ``neighbour_skin``: Verlet skin of the
+    after the core's, before the plugins'). ``neighbour_skin``: the largest Verlet skin of the
     neighbour candidates in units of ``h``. ``scheme`` (the scheme that will advance the
     model) is handed to the plugins' ``sph_configure``; its ``requires`` (core quantities)
     join the plugins'. The state ends sorted by cell, configured, without geometry
@@ -345,7 +345,7 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
             lo[k] -= margin
             hi[k] += margin
     space = Space(lo=lo, hi=hi, period=period)
-    nbrs = Neighbours(space, h, skin=neighbour_skin * h)
+    nbrs = Neighbours(space, h, skin=neighbour_skin * h, adaptive=True)
     model = Model(scene, pm, st, space, nbrs, 1.0 / v_lattice, threads, parallel_threshold,
                   resort_every)
     model.set_threads()

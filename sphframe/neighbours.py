@@ -25,6 +25,24 @@ reads are exactly those of a fresh search. :meth:`Neighbours.update` repeats the
 search only when some particle has moved more than ``skin / 2`` since the last one (two
 particles can then close in by at most ``skin``). With ``skin = 0`` every update is a
 fresh search.
+
+Adaptive skin (``adaptive=True``, what :func:`sphframe.build.build` asks for). The cells
+are sized once, for the largest skin, and scanned in a fixed order; the candidate radius
+``2h + skin_now`` can then be anything up to it, and the refresh keeps the same pairs in
+the same order whatever ``skin_now`` a search used: the skin changes the cost, not the
+lists. A wide skin pays in the refresh, which tests ``(2h + skin)^dim`` worth of
+candidates at every update (in 3D, twice the pairs at the full skin of ``h / 2``). Where
+something else forces a search at regular intervals (the particles' re-sort invalidates
+the candidates), a skin wider than the particles move between two forced searches buys
+nothing. So at every search the skin becomes the least of :data:`SKIN_FRACTIONS` of the
+largest that covers three times (:data:`SKIN_MARGIN`) the displacement expected before
+the next forced search (the largest displacement per update seen since the last search,
+times the updates between the last two forced searches), or the largest if none does. The
+choice depends on the positions alone, never on a timer, so a run is reproducible bit for
+bit; and as long as the particles keep within it, the searches happen at the same updates
+as with the fixed skin, so the results are those of the fixed skin bit for bit (a drop at
+rest, say, refreshes half the candidates in 3D). A flow fast enough to trigger searches
+by itself keeps the full skin.
 """
 
 from __future__ import annotations
@@ -263,6 +281,12 @@ def _max_displacement2(x, xref, period):
     return best
 
 
+#: the skins an adaptive search chooses from, as fractions of the largest (the cells' own)
+SKIN_FRACTIONS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+#: how many times the displacement expected before the next forced search the skin covers
+SKIN_MARGIN = 3.0
+
+
 class Neighbours:
     """CSR neighbour lists of the fluid particles with pair geometry.
 
@@ -271,9 +295,12 @@ class Neighbours:
     entry per pair within ``2h``); ``dim`` is the space's dimension. ``skin`` (m, >= 0)
     widens the candidate search so that :meth:`update` can skip it while particles move
     less than ``skin / 2``. Buffers are kept between builds and grown only when needed.
+    ``adaptive``: choose the skin at every search, up to ``skin`` (see the module notes);
+    ``skin_now`` is the one in use.
     """
 
-    def __init__(self, space: Space, h: float, cap: int | None = None, skin: float = 0.0):
+    def __init__(self, space: Space, h: float, cap: int | None = None, skin: float = 0.0,
+                 adaptive: bool = False):
         self.space = space
         self.dim = dim = int(np.asarray(space.lo).shape[0])
         if dim not in (2, 3):
@@ -298,6 +325,19 @@ class Neighbours:
                 skin = min(skin, max(ext[k] / 3.0 * (1 - 1e-12) - support, 0.0))
         self.skin = float(skin)
         self.radius = support + self.skin
+        self.adaptive = bool(adaptive)
+        self.skin_now = self.skin
+        self._support = support
+        #: updates since the last search and since the last forced one; the largest
+        #: displacement (m) seen since the last search and the number of updates it took;
+        #: updates between the last two forced searches
+        self._since = 0
+        self._since_forced = 0
+        self._moved = 0.0
+        self._moved_updates = 0
+        self._forced_gap = None
+        #: the largest displacement per update of the last interval that measured one
+        self._rate = None
         self.cap = int(math.ceil(cap * (self.radius / support) ** dim))
         #: cells per search radius: in 3D two (a scan of 5^3 cells of half the radius
         #: tests 15.6 r^3 of space for the 4.2 r^3 sphere, against 27 r^3 with 3^3 cells);
@@ -356,8 +396,9 @@ class Neighbours:
         _counting_sort(cell, ncells, start, order)
         while True:
             self._ensure(n_query)
+            r2max = (self._support + self.skin_now) ** 2
             _candidates(x, n_query, start, order, self.space.lo, self.inv, self.ncx, self.ncy,
-                        self.ncz, self.space.period, self.radius**2, self.cap, self._nbr,
+                        self.ncz, self.space.period, r2max, self.cap, self._nbr,
                         self.count, self._zmark, self.sub)
             mx = int(self.count.max()) if n_query else 0
             if mx <= self.cap:
@@ -431,10 +472,41 @@ class Neighbours:
     def update(self, x: np.ndarray, n_query: int) -> Neighbours:
         """Lists at positions ``x``, equal to :meth:`build`'s; the cell search is repeated
         only when the candidates may have missed a pair (see the module notes)."""
-        if (self._xref is None or self.skin == 0.0 or n_query != self.n_query
-                or self._xref.shape != x.shape
-                or _max_displacement2(x, self._xref, self.space.period)
-                > (0.5 * self.skin) ** 2):
+        forced = (self._xref is None or self.skin == 0.0 or n_query != self.n_query
+                  or self._xref.shape != x.shape)
+        search = forced
+        if not forced:
+            d2 = _max_displacement2(x, self._xref, self.space.period)
+            search = d2 > (0.5 * self.skin_now) ** 2
+            if d2 > self._moved ** 2:
+                self._moved = math.sqrt(d2)
+                self._moved_updates = self._since
+        if search:
+            if self.adaptive and self.skin > 0.0:
+                self._choose_skin(forced)
             self._search(x, n_query)
+            self._since = 0
+            self._moved = 0.0
+            self._moved_updates = 0
         self._refine(x)
+        self._since += 1
+        self._since_forced += 1
         return self
+
+    def _choose_skin(self, forced: bool) -> None:
+        """Set ``skin_now`` for the next candidate list (see the module notes)."""
+        if forced:
+            if self._since_forced > 0:
+                self._forced_gap = self._since_forced
+            self._since_forced = 0
+        if self._moved_updates:
+            # an interval without a displacement check (a forced search right after a
+            # search) keeps the last rate
+            self._rate = self._moved / self._moved_updates
+        rate = self._rate
+        if self._forced_gap is None or rate is None:
+            self.skin_now = self.skin
+            return
+        need = SKIN_MARGIN * 2.0 * rate * self._forced_gap    # the trigger fires at skin / 2
+        self.skin_now = next((f * self.skin for f in SKIN_FRACTIONS if f * self.skin >= need),
+                             self.skin)

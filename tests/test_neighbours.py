@@ -234,6 +234,55 @@ def test_verlet_update_gives_fresh_search_lists(brute_force, pairs_of):
     assert 2 <= nb.n_builds <= 6
 
 
+def _drift(nb, x, vel, step, updates, resort_every, brute_force=None, pairs_of=None):
+    """Move ``x`` by ``step * vel`` per update, invalidating every ``resort_every`` updates
+    (the re-sort); the lists after every update, copied."""
+    out = []
+    period = tuple(nb.space.period)
+    for u in range(updates):
+        if u and u % resort_every == 0:
+            nb.invalidate()
+        x = x + step * vel
+        nb.space.wrap(x)
+        nb.update(x, x.shape[0])
+        if brute_force is not None and u % 7 == 0:
+            assert set(pairs_of(nb)) == set(brute_force(x, x.shape[0], H, period))
+        out.append([a.copy() for a in (nb.offsets, nb.j, nb.rx, nb.ry, nb.w, nb.f)])
+    return out
+
+
+def test_adaptive_skin_shrinks_for_slow_particles_and_keeps_the_lists(brute_force, pairs_of):
+    """Particles that move little between the re-sorts' forced searches get a narrow skin
+    (fewer candidates to refresh), and every update's lists equal the fixed skin's bit for
+    bit, searches at the same updates; a fast flow keeps the full skin."""
+    rng = np.random.default_rng(21)
+    x = random_points(600, (1.0, 1.0), seed=21)
+    vel = rng.normal(size=x.shape)
+    vel /= np.abs(vel).max()
+    skin = 0.5 * H
+    lists, nbs = [], []
+    for adaptive in (False, True):
+        space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.ones(2))
+        nb = Neighbours(space, H, skin=skin, adaptive=adaptive)
+        # 1e-4 skin per update and axis: the forced search every 10 updates comes first
+        lists.append(_drift(nb, x, vel, 1e-4 * skin, 60, 10,
+                            brute_force if adaptive else None, pairs_of))
+        nbs.append(nb)
+    fixed, adapt = nbs
+    assert adapt.skin_now == pytest.approx(0.1 * skin)
+    assert fixed.skin_now == skin
+    assert adapt.n_builds == fixed.n_builds == 6
+    assert adapt.cand_offsets[-1] < 0.75 * fixed.cand_offsets[-1]
+    for a, b in zip(*lists, strict=True):
+        for u, v in zip(a, b, strict=True):
+            assert np.array_equal(u, v)
+    # moving 0.15 skin per update: the displacement, not the re-sort, triggers the searches
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.ones(2))
+    nb = Neighbours(space, H, skin=skin, adaptive=True)
+    _drift(nb, x, vel, 0.15 * skin, 40, 10, brute_force, pairs_of)
+    assert nb.skin_now == skin
+
+
 def test_invalidate_forces_a_search_and_skin_zero_always_searches():
     x = random_points(200, (1.0, 1.0), seed=11)
     space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.zeros(2))
