@@ -136,6 +136,28 @@ def test_corrected_gradient_reproduces_linear_fields_everywhere(dim, jitter):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("m", [2, 3, 6])
+def test_gradient_of_several_components_is_each_components_own(dim, m):
+    """A field of m components (3D with three or more: one pass over the pairs for all)
+    gives each component's gradient bit for bit, with and without pair weights and a
+    sign, and reproduces linear components."""
+    st, nb = box_model(dim, jitter=0.25)
+    rng = np.random.default_rng(3)
+    u = rng.normal(size=(st.n, m))
+    w = rng.uniform(0.5, 2.0, nb.n_pairs)
+    for weights, sign in ((None, 1.0), (w, -1.0)):
+        g = op.gradient(st, nb, u, weights=weights, sign=sign)
+        assert g.shape == (st.n_fluid, m, dim)
+        for c in range(m):
+            one = op.gradient(st, nb, np.ascontiguousarray(u[:, c]), weights=weights,
+                              sign=sign)
+            assert np.array_equal(g[:, c], one)
+    coef = rng.normal(size=(m, dim))
+    g = op.gradient(st, nb, st.x @ coef.T)
+    np.testing.assert_allclose(g, np.broadcast_to(coef, g.shape), atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_laplacian_of_quadratics_on_a_lattice(dim):
     """On the regular lattice away from walls the moment tensor is isotropic: every
     Laplacian form reproduces a general quadratic (cross terms included) to round-off
