@@ -158,3 +158,22 @@ def test_validation_set_rows_and_which_rows_the_ratio_judges(monkeypatch):
     assert "all_circulations_right" in res.extra and "max_volume_change" in res.extra
     # below the default resolution the ratio is reported, not judged
     assert res.passed is None and res.reference_kind == "report"
+
+
+def test_3d_drop_runs_at_its_swept_time_step_factor_and_the_option_replaces_it():
+    """The case's default factor on the stability limits is the swept 1.5 (README: D_N
+    within 0.8 % of the 0.5x runs'); ``--dt-scale`` replaces it, and a run records it."""
+    from sphframe.cases import set_stepping, stepping_extra
+
+    case = get("ehd-drop-3d")
+    scene = case.scene(12, box_over_r=4.0)
+    assert scene.dt_scale == 1.5
+    sim = Simulation(scene, threads=1)
+    sim.step()
+    limit = sim.state.dt / 1.5
+    assert stepping_extra(sim)["dt_scale"] == 1.5
+    one = set_stepping(case.scene(12, box_over_r=4.0), dt_scale=1.0)
+    sim1 = Simulation(one, threads=1)
+    sim1.step()
+    assert sim1.state.dt == pytest.approx(limit, rel=1e-12)
+    assert "dt_scale" not in stepping_extra(sim1)

@@ -61,10 +61,21 @@ class EHDDrop3D(EHDDrop):
               "lam": Param(lo=0.0, lo_open=True, hi=1e3, help="viscosity ratio mu1/mu2"),
               "box_over_r": Param(lo=4.0, hi=64.0, help="cube side over drop radius")}
 
+    #: the factor on the stability limits (``Scene.dt_scale``; ``--dt-scale`` replaces
+    #: it): every step is capillary-limited, and 1.5 times the limit,
+    #: 0.375 sqrt(rho h^3 / (2 pi gamma)), is still 0.76 of Brackbill et al.'s (1992)
+    #: sqrt(rho dx^3 / (2 pi gamma)). Measured at r = 6 dx, Ca_E = 0.1 (README, EHD in
+    #: 3D): D_N at 0.5x / 1x / 1.5x 0.03424 / 0.03439 / 0.03451 for (0.5, 3) and -0.03992 /
+    #: -0.04003 / -0.04010 for (1, 0.1), so 1.5x is within 0.8 % of 0.5x where the
+    #: tolerance is 25 %; the set takes 480 steps a run instead of 720.
+    dt_scale = 1.5
+
     def scene(self, nx, **params):
         # the 2D case's scene (dim and box from the class), its parameters checked against
         # this case's table, which adds lam
-        return EHDDrop.scene.__wrapped__(self, nx, **params)
+        scene = EHDDrop.scene.__wrapped__(self, nx, **params)
+        scene.dt_scale = self.dt_scale
+        return scene
 
     def t_end(self, scene):
         m = scene.meta
