@@ -77,7 +77,7 @@ _wall = time.perf_counter
 
 
 def run_one(case_name, nx, steps, threads, t_end=None, warmup=3, cpu_clock=False, cfl=None,
-            scheme=None):
+            scheme=None, dt_scale=None):
     """One configuration in this process; returns the result dict. ``cfl`` overrides the
     scene's Courant number (the Taylor-Green error at CFL 0.25 is the time stepping's);
     ``scheme`` names the time-stepping scheme (default the case's)."""
@@ -95,6 +95,8 @@ def run_one(case_name, nx, steps, threads, t_end=None, warmup=3, cpu_clock=False
     scene = case.scene(nx)
     if cfl is not None:
         scene.cfl = float(cfl)
+    if dt_scale is not None:
+        scene.dt_scale = float(dt_scale)
     rss_import = _rss_mb()
     t0 = time.perf_counter()
     sim = Simulation(scene, threads=threads, scheme=scheme)
@@ -173,12 +175,13 @@ def run_one(case_name, nx, steps, threads, t_end=None, warmup=3, cpu_clock=False
 
 def _child(args):
     """Run one configuration in a fresh interpreter; returns its result dict."""
-    case, nx, steps, threads, t_end, clock, cfl, scheme = args
+    case, nx, steps, threads, t_end, clock, cfl, scheme, dt_scale = args
     env = dict(os.environ)
     env["NUMBA_NUM_THREADS"] = str(max(threads, int(env.get("NUMBA_NUM_THREADS", "1"))))
     cmd = [sys.executable, os.path.abspath(__file__), "--_child", case, str(nx), str(steps),
            str(threads), "" if t_end is None else str(t_end), clock,
-           "" if cfl is None else str(cfl), scheme or ""]
+           "" if cfl is None else str(cfl), scheme or "",
+           "" if dt_scale is None else str(dt_scale)]
     res = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
     if res.returncode != 0:
         raise RuntimeError(f"benchmark child failed ({case} nx={nx}):\n{res.stderr[-3000:]}")
@@ -214,10 +217,11 @@ def _load():
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--_child":
-        case, nx, steps, threads, t_end, clock, cfl, scheme = argv[1:9]
+        case, nx, steps, threads, t_end, clock, cfl, scheme, dt_scale = argv[1:10]
         r = run_one(case, int(nx), int(steps), int(threads),
                     t_end=float(t_end) if t_end else None, cpu_clock=clock == "cpu",
-                    cfl=float(cfl) if cfl else None, scheme=scheme or None)
+                    cfl=float(cfl) if cfl else None, scheme=scheme or None,
+                    dt_scale=float(dt_scale) if dt_scale else None)
         print(json.dumps(r))
         return 0
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -237,6 +241,9 @@ def main(argv=None):
     p.add_argument("--cfl", type=float, default=None,
                    help="Courant number instead of the case's (e.g. 0.08: Taylor-Green L1 "
                         "at t = 0.5 below PySPH's 1.4 %%)")
+    p.add_argument("--dt-scale", type=float, default=None,
+                   help="factor on every stability limit instead of the case's (e.g. 1 to "
+                        "time ehd-drop-3d at the plain limits)")
     p.add_argument("--scheme", nargs="+", default=[None], metavar="NAME",
                    help="time-stepping scheme(s) (see 'sphframe list'; default the case's)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
@@ -254,6 +261,8 @@ def main(argv=None):
                      allow_none=True)
         check_number("throughput", "--cfl", args.cfl, lo=0.0, hi=1.0, lo_open=True,
                      allow_none=True)
+        check_number("throughput", "--dt-scale", args.dt_scale, lo=0.0, hi=4.0, lo_open=True,
+                     allow_none=True)
         for th in args.threads:
             check_number("throughput", "--threads", th, lo=1, hi=os.cpu_count() or 1)
         from sphframe.schemes import check_name
@@ -269,7 +278,8 @@ def main(argv=None):
             for nx in nxs:
                 load = _load()
                 r = _child((args.case, nx, args.steps, th, args.t_end,
-                            "cpu" if args.cpu_clock else "wall", args.cfl, sch))
+                            "cpu" if args.cpu_clock else "wall", args.cfl, sch,
+                            args.dt_scale))
                 r["load_before"] = round(load, 2)
                 r["load_after"] = round(_load(), 2)
                 if args.startup and th == args.threads[0]:

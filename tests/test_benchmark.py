@@ -44,7 +44,8 @@ def test_throughput_json_lines_have_the_required_keys():
     (["--t-end", "0"], "--t-end = 0.0 is out of range"),
     (["--case", "bogus"], "unknown case 'bogus'"),
     (["--nx", "3"], "nx = 3 is out of range"),
-    (["--threads", "0"], "--threads = 0")])
+    (["--threads", "0"], "--threads = 0"),
+    (["--dt-scale", "5"], "--dt-scale = 5.0 is out of range")])
 def test_throughput_rejects_bad_options_before_running(args, needle):
     out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "throughput.py"), *args],
                          capture_output=True, text=True, timeout=120)
