@@ -31,7 +31,7 @@ import time
 import numpy as np
 
 
-def traction(dim, r_dx, S, R, force="stress", mean="harmonic", box_over_r=6.0, bins=9):
+def traction(dim, r_dx, S, R, force="stress", mean="laminate", box_over_r=6.0, bins=9):
     from sphframe import Box, Circle, Fluid, Scene, Simulation, Sphere
     from sphframe.plugins import EHD, Walls
     from sphframe.plugins.ehd import towards_pole
@@ -100,7 +100,7 @@ def main(argv=None):
     ap.add_argument("--S", type=float, default=3.0)
     ap.add_argument("--R", type=float, default=3.0)
     ap.add_argument("--force", nargs="+", default=["stress", "product"])
-    ap.add_argument("--mean", default="harmonic")
+    ap.add_argument("--mean", default="laminate")
     ap.add_argument("--box-over-r", type=float, default=6.0)
     a = ap.parse_args(argv)
     for name, value, lo in (("--S", a.S, 0.0), ("--R", a.R, 0.0),
@@ -109,10 +109,10 @@ def main(argv=None):
             raise SystemExit(f"{name} must be > {lo:g}, got {value}")
     if any(not r > 1.0 for r in a.r_dx):
         raise SystemExit(f"--r-dx must be > 1 (particles per drop radius), got {a.r_dx}")
-    if a.mean not in ("harmonic", "path", "arithmetic") or any(
+    if a.mean not in ("laminate", "harmonic", "path", "arithmetic") or any(
             f not in ("stress", "product") for f in a.force):
-        raise SystemExit(f"--mean must be harmonic, path or arithmetic and --force stress "
-                         f"or product, got {a.mean!r}, {a.force}")
+        raise SystemExit(f"--mean must be laminate, harmonic, path or arithmetic and --force "
+                         f"stress or product, got {a.mean!r}, {a.force}")
     for dim in a.dim:
         if dim not in (2, 3):
             raise SystemExit(f"--dim must be 2 or 3, got {dim}")

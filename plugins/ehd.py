@@ -43,11 +43,30 @@ field (the gradient over the particle's own phase) in ``T`` and a pair stress wi
 pair's own potential difference were tried and are not better (1.16-1.18 for (2.2, 2) at
 nx = 64-80).
 
-Interface coefficients: the paper takes the harmonic mean of the two particles' values
-(section 2, "harmonic average"), ``mean="harmonic"`` (default). ``mean="path"`` places the
-interface between the pair by the particles' distances to it and takes the series
-(resistor) mean, exact for a planar interface; ``mean="arithmetic"`` is the plain average,
-which overstates the flux through a layer of low conductivity.
+Interface coefficients (the pair coefficients of the potential equation and the charge).
+``mean="laminate"`` (default) gives a pair that crosses the interface the conductivity a
+sharp interface has inside the band: the series (harmonic) mean across it and the
+parallel (arithmetic) mean along it. A scalar per pair cannot be a tensor, but the pair
+form of the Laplacian sums ``c_ij F r r`` over all directions, so a coefficient that
+depends on the angle between the pair and the interface normal (the two particles' mean
+colour gradient), ``c = A + B cos^2``, can have the right normal and tangential moments
+(:func:`laminate_mean` derives A and B in 2D and 3D; floored at a quarter of the harmonic
+mean where the contrast is too large for them). ``mean="harmonic"`` is the paper's
+(section 2, "harmonic average"): every crossing pair conducts in series, also where the
+current runs along the interface, so the band carries too little tangential current, a
+first-order error (a layer of missing conductance). Measured at r = 6 dx (16 r box, one
+solve): the uniform field inside a drop is 1.024 / 1.038 / 1.048 / 1.012 of 2 E0 / (1 + R)
+with ``harmonic`` for (S, R) = (0.5, 3) / (1, 0.1) / (0.5, 0.05) / (2.2, 2), and 1.009 /
+0.977 / 0.992 / 1.006 with ``laminate`` (3D, 6r cube: 1.033 / 1.036 against 1.009 / 0.978
+for (0.5, 3) / (1, 0.1)); the cos(theta) error of the potential inside the drop falls from
+0.008 to 0.002 E0 a (S = R = 3); a planar layer in a normal field (contrast 10) is off by
+1.4e-3 against 3.3e-3. On the ``ehd-drop`` set (nx = 96) the circulating oblate cases
+move from 1.22-1.30 to 1.07-1.12 of Feng's D at Ca_E >= 0.05 (README). A localised error of
+the potential at the interface itself remains with every mean (0.037-0.048 E0 a at 6 dx,
+half that at 12 dx); it is why the traction right at the interface is still first-order
+in dx. ``mean="path"`` places the interface between the pair by the particles' distances
+to it and takes the series mean, exact for a planar interface; ``mean="arithmetic"`` is
+the plain average, which overstates the flux through a layer of low conductivity.
 
 Electric boundaries: ``potential={"bottom": 0.0, "top": 1.0}`` fixes the potential (V) on
 those walls: the plugin states ``Dirichlet`` conditions of its field ``phi`` there
@@ -98,6 +117,7 @@ from sphframe.timestep import interface_density
 from ._ehd_kernels import (
     add_force_density,
     electric_acceleration,
+    laminate_mean,
     maxwell_stress,
     stress_force,
     stress_index,
@@ -106,7 +126,7 @@ from ._ehd_kernels import (
 #: the sides an electrode may sit on (``back`` / ``front`` exist in 3D scenes only)
 SIDES = sides_for(3)
 
-MEANS = ("harmonic", "path", "arithmetic")
+MEANS = ("harmonic", "path", "arithmetic", "laminate")
 #: the potential's mirror keeps a fluid particle at least this far (in dx) from an
 #: electrode's plane (an elliptic solve has no stiffness to bound)
 MIRROR_FLOOR = 0.1
@@ -130,8 +150,9 @@ class EHD(Plugin):
     """Leaky-dielectric electric force.
 
     ``potential``: side -> potential (V) for the Dirichlet (electrode) walls, at least one;
-    ``mean``: interface average of ``eps`` and ``sigma``, ``"harmonic"`` (paper),
-    ``"path"`` or ``"arithmetic"``; ``rtol``: relative tolerance of the potential solve;
+    ``mean``: interface average of ``eps`` and ``sigma``, ``"laminate"`` (default: series
+    across the interface, parallel along it), ``"harmonic"`` (paper), ``"path"`` or
+    ``"arithmetic"``; ``rtol``: relative tolerance of the potential solve;
     ``force``: ``"stress"`` (divergence of the Maxwell stress, default) or ``"product"``
     (eq. 17).
     """
@@ -141,7 +162,7 @@ class EHD(Plugin):
     provides = ("phi", "E", "q")
     requires = ("correction_fluid", "correction_all", "moment_trace")
 
-    def __init__(self, potential=None, mean="harmonic", rtol=1e-8, force="stress"):
+    def __init__(self, potential=None, mean="laminate", rtol=1e-8, force="stress"):
         if not isinstance(potential, dict) or not potential:
             raise ValueError("ehd: potential must map at least one wall side to its potential "
                              "(V), e.g. {'bottom': 0.0, 'top': 1.0}; an electric field needs "
@@ -235,12 +256,20 @@ class EHD(Plugin):
         self._dispersed = scene.dispersed
         self._eps_max = float(eps.max())
         self._rho_mean = interface_density(scene)
+        if self.mean == "laminate":
+            self._lam_c = np.zeros(n)
+            self._lam_col = np.zeros(n)
+            self._lam_gc = np.zeros((nf, dim))
 
     # ---- every step ------------------------------------------------------------------
     def _coefficients(self, state, nbrs, prop, out):
         out = op.pair_buffer(out, nbrs)
-        op.pair_mean(state, nbrs, prop, out, mean=self.mean,
+        lam = self.mean == "laminate"
+        op.pair_mean(state, nbrs, prop, out, mean="harmonic" if lam else self.mean,
                      distance=self._dist if self.mean == "path" else None)
+        if lam and self._multi:
+            laminate_mean(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, prop, state.phase,
+                          self._lam_gc, state.n_fluid, out)
         return out
 
     @hookimpl
@@ -253,6 +282,10 @@ class EHD(Plugin):
         nf = state.n_fluid
         if self._multi and self.mean == "path":
             op.interface_distance(state, nbrs, state.phase, self._dist)
+        if self._multi and self.mean == "laminate":
+            self._lam_c[:nf] = self._dispersed[state.phase[:nf]]
+            op.shepard(state, nbrs, self._lam_c, self._lam_col)
+            op.gradient(state, nbrs, self._lam_col, self._lam_gc)
         self._csig = self._coefficients(state, nbrs, state["sigma"], self._csig)
         phi = state["phi"]
         phi[:nf] = self.solver.solve(state, nbrs, self._csig, bc=self._bc, x0=phi)

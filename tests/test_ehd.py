@@ -93,6 +93,37 @@ def test_field_inside_a_drop_is_uniform_and_2E0_over_1_plus_R(R):
     assert -np.mean(e[:, 1]) == pytest.approx(2.0 / (1.0 + R), rel=0.04)
 
 
+def test_laminate_mean_beats_harmonic_on_a_layer_and_inside_a_drop():
+    """``mean="laminate"`` (series conductance across the interface, parallel along it):
+    a planar layer in a normal field (measured max error 1.4e-3 against harmonic's 3.3e-3)
+    and the uniform field inside a drop at r = 10 dx (measured 1.009 / 0.988 of 2 E0 / (1 +
+    R) for R = 3 / 0.1, harmonic 1.018 / 1.021)."""
+    errs = {}
+    for mean in ("harmonic", "laminate"):
+        sim, exact, _ = layered(mean)
+        nf = sim.state.n_fluid
+        errs[mean] = np.abs(sim.state["phi"][:nf] - exact).max()
+    assert errs["laminate"] < 0.6 * errs["harmonic"]
+    r = 0.01
+    side = 16 * r
+    for R in (0.1, 3.0):
+        dev = {}
+        for mean in ("harmonic", "laminate"):
+            sc = Scene(domain=Box(side, side), dx=r / 10,
+                       fluids=[Fluid("bulk", rho=1000.0, eps=1.0, sigma=1.0),
+                               Fluid("drop", rho=1000.0, eps=0.5, sigma=R,
+                                     region=Circle((side / 2, side / 2), r))],
+                       physics=[EHD(potential={"bottom": 0.0, "top": side}, mean=mean)],
+                       boundaries=[Walls()], shifting=False, dt_max=1e-3)
+            st = Simulation(sc).state
+            nf = st.n_fluid
+            d = st.x[:nf] - side / 2
+            core = np.hypot(d[:, 0], d[:, 1]) < 0.6 * r
+            dev[mean] = -np.mean(st["E"][:nf][core][:, 1]) / (2.0 / (1.0 + R)) - 1.0
+        assert abs(dev["laminate"]) < 0.015
+        assert abs(dev["laminate"]) < abs(dev["harmonic"])
+
+
 @pytest.mark.parametrize("S, R, ca", [(0.5, 3.0, 0.2), (1.0, 0.1, 0.1)])
 def test_drop_deforms_with_the_sign_of_theory_and_circulates_the_right_way(S, R, ca):
     sim = Simulation(ehd_drop_scene(32, S=S, R=R, ca_e=ca, box_over_r=8.0))

@@ -64,7 +64,7 @@ def taylor(S, R, ca, prefactor=9.0 / 16.0):
 
 
 def ehd_drop_scene(nx, S=0.5, R=3.0, ca_e=0.1, r=0.01, gamma=1.0, rho=1000.0, mu=1.0,
-                   eps2=1.0, sigma2=1.0, mean="harmonic", name="ehd-drop",
+                   eps2=1.0, sigma2=1.0, mean="laminate", name="ehd-drop",
                    volume_relaxation=None, volume_relaxation_time=None, box_over_r=16.0,
                    dim=2, lam=1.0):
     """The drop in a uniform field (a circle in a square, ``dim = 3``: a sphere in a
@@ -113,7 +113,8 @@ class EHDDrop(Case):
     params = {"S": Param(lo=0.0, lo_open=True, hi=1e3, help="permittivity ratio eps1/eps2"),
               "R": Param(lo=0.0, lo_open=True, hi=1e3, help="conductivity ratio sigma1/sigma2"),
               "ca_e": Param(lo=0.0, hi=10.0, help="electric capillary number eps2 E0^2 r/gamma"),
-              "mean": Param(kind="any", help="interface mean: harmonic, path or arithmetic"),
+              "mean": Param(kind="any", help="interface mean: laminate (default), harmonic "
+                                             "(paper), path or arithmetic"),
               **RELAXATION_PARAMS,
               "cases": Param(kind="sequence", help="(S, R, ca_e) triples for validate"),
               "box_over_r": Param(lo=4.0, hi=64.0, help="box side over drop radius (paper 8)")}
@@ -122,7 +123,7 @@ class EHDDrop(Case):
     dim = 2
     box_default = 16.0
 
-    def scene(self, nx, S=0.5, R=3.0, ca_e=0.1, mean="harmonic", volume_relaxation=None,
+    def scene(self, nx, S=0.5, R=3.0, ca_e=0.1, mean="laminate", volume_relaxation=None,
               volume_relaxation_time=None, cases=None, box_over_r=None, lam=1.0, **params):
         if cases is not None:
             raise ValueError(f"case {self.name}: cases is a parameter of validate only "
