@@ -99,8 +99,9 @@ def laminate_mean(offsets, j, rx, ry, rz, values, phase, grad_c, n_fluid, out):
 
     The pair form sums ``c_ij F r r``; with ``c = A + B cos^2(alpha)`` (``alpha`` between
     the pair and the interface normal, the mean of the two particles' ``grad C``) its
-    normal and tangential moments are ``A + B / 2`` and ``A - B / 2`` in 2D (``A + 3B/5``,
-    ``A + B/5`` in 3D over the isotropic support). So ``A = (3 c_a - c_h) / 2`` and ``B =
+    normal and tangential moments over directions spread evenly are ``A + 3B/4`` and
+    ``A + B/4`` in 2D (``<cos^4> / <cos^2> = 3/4``), ``A + 3B/5`` and ``A + B/5`` in 3D.
+    So ``A = (3 c_a - c_h) / 2`` and ``B =
     2 (c_h - c_a)`` (2D), ``5 (c_h - c_a) / 2`` (3D), floored at ``c_h / 4`` so that
     the matrix stays an M-matrix for large contrasts."""
     three = rz.ndim == 1
