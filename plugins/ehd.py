@@ -50,23 +50,24 @@ parallel (arithmetic) mean along it. A scalar per pair cannot be a tensor, but t
 form of the Laplacian sums ``c_ij F r r`` over all directions, so a coefficient that
 depends on the angle between the pair and the interface normal (the two particles' mean
 colour gradient), ``c = A + B cos^2``, can have the right normal and tangential moments
-(:func:`laminate_mean` derives A and B in 2D and 3D; floored at a quarter of the harmonic
-mean where the contrast is too large for them). ``mean="harmonic"`` is the paper's
-(section 2, "harmonic average"): every crossing pair conducts in series, also where the
-current runs along the interface, so the band carries too little tangential current, a
-first-order error (a layer of missing conductance). Measured at r = 6 dx (16 r box, one
-solve): the uniform field inside a drop is 1.024 / 1.038 / 1.048 / 1.012 of 2 E0 / (1 + R)
-with ``harmonic`` for (S, R) = (0.5, 3) / (1, 0.1) / (0.5, 0.05) / (2.2, 2), and 1.009 /
-0.977 / 0.992 / 1.006 with ``laminate`` (3D, 6r cube: 1.033 / 1.036 against 1.009 / 0.978
-for (0.5, 3) / (1, 0.1)); the cos(theta) error of the potential inside the drop falls from
-0.008 to 0.002 E0 a (S = R = 3); a planar layer in a normal field (contrast 10) is off by
-1.4e-3 against 3.3e-3. On the ``ehd-drop`` set (nx = 96) the circulating oblate cases
-move from 1.22-1.30 to 1.07-1.12 of Feng's D at Ca_E >= 0.05 (README). A localised error of
-the potential at the interface itself remains with every mean (0.037-0.048 E0 a at 6 dx,
-half that at 12 dx); it is why the traction right at the interface is still first-order
-in dx. ``mean="path"`` places the interface between the pair by the particles' distances
-to it and takes the series mean, exact for a planar interface; ``mean="arithmetic"`` is
-the plain average, which overstates the flux through a layer of low conductivity.
+(``op.pair_mean(mean="laminate")``; :func:`sphframe.pairs.laminate` derives A and B in
+2D and 3D; floored at a quarter of the harmonic mean where the contrast is too large).
+``mean="harmonic"`` is the paper's (section 2, "harmonic average"): every crossing pair
+conducts in series, also where the current runs along the interface, so the band carries
+too little tangential current, a first-order error (a layer of missing conductance).
+Measured at r = 6 dx (16 r box, one solve): the uniform field inside a drop is 1.024 /
+1.038 / 1.048 / 1.012 of 2 E0 / (1 + R) with ``harmonic`` for (S, R) = (0.5, 3) / (1,
+0.1) / (0.5, 0.05) / (2.2, 2), and 1.009 / 0.977 / 0.992 / 1.006 with ``laminate`` (3D,
+6r cube: 1.033 / 1.036 against 1.009 / 0.978 for (0.5, 3) / (1, 0.1)); the cos(theta)
+error of the potential inside the drop falls from 0.008 to 0.002 E0 a (S = R = 3); a
+planar layer in a normal field (contrast 10) is off by 1.4e-3 against 3.3e-3. On the
+``ehd-drop`` set (nx = 96) the circulating oblate cases move from 1.22-1.30 to 1.07-1.12
+of Feng's D at Ca_E >= 0.05 (README). A localised error of the potential at the
+interface itself remains with every mean (0.037-0.048 E0 a at 6 dx, half that at 12 dx);
+it is why the traction right at the interface is still first-order in dx.
+``mean="path"`` places the interface between the pair by the particles' distances to it
+and takes the series mean, exact for a planar interface; ``mean="arithmetic"`` is the
+plain average, which overstates the flux through a layer of low conductivity.
 
 Electric boundaries: ``potential={"bottom": 0.0, "top": 1.0}`` fixes the potential (V) on
 those walls: the plugin states ``Dirichlet`` conditions of its field ``phi`` there
@@ -117,7 +118,6 @@ from sphframe.timestep import interface_density
 from ._ehd_kernels import (
     add_force_density,
     electric_acceleration,
-    laminate_mean,
     maxwell_stress,
     stress_force,
     stress_index,
@@ -264,12 +264,9 @@ class EHD(Plugin):
     # ---- every step ------------------------------------------------------------------
     def _coefficients(self, state, nbrs, prop, out):
         out = op.pair_buffer(out, nbrs)
-        lam = self.mean == "laminate"
-        op.pair_mean(state, nbrs, prop, out, mean="harmonic" if lam else self.mean,
-                     distance=self._dist if self.mean == "path" else None)
-        if lam and self._multi:
-            laminate_mean(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, prop, state.phase,
-                          self._lam_gc, state.n_fluid, out)
+        op.pair_mean(state, nbrs, prop, out, mean=self.mean,
+                     distance=self._dist if self.mean == "path" else None,
+                     normal=self._lam_gc if self.mean == "laminate" else None)
         return out
 
     @hookimpl

@@ -25,7 +25,8 @@ without it a new array is returned.
 * :func:`laplacian_rate`: the stiffness of that Laplacian per particle, from which an
   explicit diffusion's stable time step follows (Gershgorin).
 * :func:`pair_mean`: per-pair means of a per-particle value (harmonic, arithmetic, path
-  averages across an interface placed by :func:`interface_distance`).
+  averages across an interface placed by :func:`interface_distance`, the laminate mean
+  from an interface normal).
 * :func:`shepard`: kernel interpolation ``sum_j W_ij f_j / sum_j W_ij`` (eq. 13).
 * :class:`EllipticSolver`: ``div(c grad phi) = s`` assembled like the pressure equation
   (symmetric M-matrix) and solved by AMG-preconditioned CG, warm-started, its hierarchy
@@ -60,7 +61,8 @@ __all__ = ["gradient", "divergence", "laplacian", "laplacian_rate", "pair_mean",
 
 #: the pair means of :func:`pair_mean`
 MEANS = {"harmonic": pairs.HARMONIC, "arithmetic": pairs.ARITHMETIC, "path": pairs.PATH,
-         "path_inverse": pairs.PATH_INVERSE, "defined": pairs.DEFINED}
+         "path_inverse": pairs.PATH_INVERSE, "defined": pairs.DEFINED,
+         "laminate": pairs.HARMONIC}
 #: the row factors of :func:`laplacian`
 NORMS = {"pair": pairs.NORM_PAIR, "trace": pairs.NORM_TRACE, "eq9": pairs.NORM_EQ9}
 _OVER = {"fluid": "correction_fluid", "all": "correction_all"}
@@ -225,7 +227,8 @@ def _bc_arrays(bc):
     return bc.kind, bc.value, bc.normal, bc.offset
 
 
-def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, smooth=None):
+def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, smooth=None,
+              normal=None):
     """Per-pair mean of the per-particle ``values`` (n,): ``"harmonic"``
     ``2 a_i a_j / (a_i + a_j)`` (the series conductance of two equal halves: flux
     continuity across an interface midway), ``"arithmetic"``, ``"path"`` (the series mean
@@ -233,12 +236,21 @@ def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, 
     planar interface), ``"path_inverse"`` (``1 / (s a_i + (1 - s) a_j)``, the inverse of
     the path average: the projection's ``1/rho_ij``; ``smooth``: a smoothed ``a`` whose
     crossing of the pair's mean places the interface where a distance is missing) or
-    ``"defined"`` (the mean, or the one value that is not zero). Boundary pairs get
-    ``a_i``. Returns ``(n_pairs,)`` (``out``: a buffer of at least that many entries)."""
+    ``"defined"`` (the mean, or the one value that is not zero) or ``"laminate"``: on the
+    pairs of two phases a coefficient that depends on the pair's angle to the interface
+    normal, with the harmonic mean as the pair Laplacian's moment across the interface
+    and the arithmetic one along it (a sharp interface's conductivity tensor, see
+    :func:`sphframe.pairs.laminate`; ``normal``: (n_fluid, dim) vectors along the normal,
+    e.g. the colour gradient; the harmonic mean elsewhere). Boundary pairs get ``a_i``.
+    Returns ``(n_pairs,)`` (``out``: a buffer of at least that many entries)."""
     if mean not in MEANS:
         raise ValueError(f"pair_mean: mean must be one of {list(MEANS)}, got {mean!r}")
     if mean in ("path", "path_inverse") and distance is None:
         raise ValueError(f"pair_mean: mean={mean!r} needs distance (interface_distance)")
+    if mean == "laminate" and (normal is None or normal.shape[0] < state.n_fluid):
+        raise ValueError(f"pair_mean: mean='laminate' needs normal, one vector per fluid "
+                         f"particle ({state.n_fluid}), got "
+                         f"{None if normal is None else normal.shape}")
     if out is None:
         out = np.empty(nbrs.n_pairs)
     elif out.shape[0] < nbrs.n_pairs:
@@ -246,8 +258,11 @@ def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, 
     res = out[: nbrs.n_pairs]
     dist = NONE if distance is None else distance
     sm = NONE if smooth is None else smooth
-    pairs.pair_mean(nbrs.offsets, nbrs.j, np.asarray(values), state.n_fluid, MEANS[mean],
-                    dist, sm, res)
+    values = np.asarray(values)
+    pairs.pair_mean(nbrs.offsets, nbrs.j, values, state.n_fluid, MEANS[mean], dist, sm, res)
+    if mean == "laminate":
+        pairs.laminate(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, values, state.phase,
+                       normal, state.n_fluid, res)
     return res
 
 

@@ -517,6 +517,50 @@ def pair_mean(offsets, j, a, n_fluid, mode, dist, smooth, out):
 
 
 @nb.njit(parallel=True, cache=True)
+def laminate(offsets, j, rx, ry, rz, values, phase, grad_c, n_fluid, out):
+    """Overwrite ``out`` (the series mean, harmonic) on the pairs that cross the interface
+    (fluid pairs of two phases) with a direction-dependent coefficient whose pair-form
+    Laplacian has the conductivity tensor of a sharp interface inside the band: the series
+    (harmonic) mean ``c_h`` across it, the parallel (arithmetic) mean ``c_a`` along it.
+
+    The pair form sums ``c_ij F r r``; with ``c = A + B cos^2(alpha)`` (``alpha`` between
+    the pair and the interface normal, the mean of the two particles' ``grad C``) its
+    normal and tangential moments over directions spread evenly are ``A + 3B/4`` and
+    ``A + B/4`` in 2D (``<cos^4> / <cos^2> = 3/4``), ``A + 3B/5`` and ``A + B/5`` in 3D.
+    So ``A = (3 c_a - c_h) / 2`` and ``B =
+    2 (c_h - c_a)`` (2D), ``5 (c_h - c_a) / 2`` (3D), floored at ``c_h / 4`` so that
+    the matrix stays an M-matrix for large contrasts (a value set before any run; above
+    a contrast of about 10 the floor, not the moments, sets the normal coefficient)."""
+    three = rz.ndim == 1
+    bfac = 2.5 if three else 2.0
+    for i in nb.prange(n_fluid):
+        a = values[i]
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid or phase[jj] == phase[i]:
+                continue
+            b = values[jj]
+            ch = out[k]                     # the series mean (harmonic) given
+            ca = 0.5 * (a + b)
+            nx = grad_c[i, 0] + grad_c[jj, 0]
+            ny = grad_c[i, 1] + grad_c[jj, 1]
+            dot = nx * rx[k] + ny * ry[k]
+            nn = nx * nx + ny * ny
+            r2 = rx[k] * rx[k] + ry[k] * ry[k]
+            if three:
+                nz = grad_c[i, 2] + grad_c[jj, 2]
+                dot += nz * rz[k]
+                nn += nz * nz
+                r2 += rz[k] * rz[k]
+            if nn <= 0.0 or r2 <= 0.0:
+                continue
+            cos2 = dot * dot / (nn * r2)
+            c = 0.5 * (3.0 * ca - ch) + bfac * (ch - ca) * cos2
+            out[k] = max(c, 0.25 * ch)
+
+
+
+@nb.njit(parallel=True, cache=True)
 def interface_distance(offsets, j, rx, ry, rz, label, n_fluid, r_close, dist):
     """Distance from each fluid particle near an interface (between particles of different
     ``label``: a density, a phase index) to the interface (``inf`` for particles with no

@@ -124,6 +124,13 @@ def test_laminate_mean_beats_harmonic_on_a_layer_and_inside_a_drop():
         assert abs(dev["laminate"]) < abs(dev["harmonic"])
 
 
+def test_laminate_pair_mean_needs_a_normal():
+    from sphframe import operators as op
+    sim, _, _ = layered("harmonic", nx=10)
+    with pytest.raises(ValueError, match="mean='laminate' needs normal"):
+        op.pair_mean(sim.state, sim.nbrs, sim.state["sigma"], mean="laminate")
+
+
 @pytest.mark.parametrize("S, R, ca", [(0.5, 3.0, 0.2), (1.0, 0.1, 0.1)])
 def test_drop_deforms_with_the_sign_of_theory_and_circulates_the_right_way(S, R, ca):
     sim = Simulation(ehd_drop_scene(32, S=S, R=R, ca_e=ca, box_over_r=8.0))
