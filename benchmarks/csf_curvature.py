@@ -33,7 +33,8 @@ import time
 import numpy as np
 
 
-def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut"):
+def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut",
+                 to_interface=False):
     from sphframe import Box, Circle, Ellipse, Ellipsoid, Fluid, Scene, Simulation, Sphere
     from sphframe.plugins import SurfaceTension, Walls
 
@@ -49,7 +50,8 @@ def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut"):
     scene = Scene(domain=Box(*(side,) * dim), dx=r / r_dx,
                   fluids=[Fluid("bulk", rho=1000.0, mu=1.0),
                           Fluid("drop", rho=1000.0, mu=1.0, region=region)],
-                  physics=[SurfaceTension(1.0, spread=spread)], boundaries=[Walls()],
+                  physics=[SurfaceTension(1.0, spread=spread, to_interface=to_interface)],
+                  boundaries=[Walls()],
                   shifting=False, dt_max=1e-3)
     sim = Simulation(scene, threads=1)
     st = sim.state
@@ -84,6 +86,7 @@ def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut"):
     sim_fit = np.linalg.lstsq(basis, k[sel] * sw, rcond=None)[0]
     exact_fit = np.linalg.lstsq(basis, exact[sel] * sw, rcond=None)[0]
     return {"dim": dim, "r_dx": r_dx, "eps": eps, "spread": spread, "shape": shape,
+            "to_interface": to_interface,
             "aspect": a / b,
             "n_fluid": nf,
             "k0_r": float(sim_fit[0] * r), "k0_exact_r": float(exact_fit[0] * r),
@@ -98,6 +101,9 @@ def main(argv=None):
     ap.add_argument("--eps", type=float, nargs="+", default=[0.3])
     ap.add_argument("--spread", nargs="+", default=["band", "fringe"],
                     help="the surface_tension plugin's curvature spreading")
+    ap.add_argument("--to-interface", type=int, nargs="+", default=[0], choices=[0, 1],
+                    help="1: each reliable curvature carried to the C = 1/2 level before "
+                         "it is spread (SurfaceTension(to_interface=True))")
     ap.add_argument("--shape", nargs="+", default=["cut"], choices=["cut", "strained"],
                     help="cut: the lattice cut to the spheroid (ellipse); strained: a lattice "
                          "sphere (circle) strained into it, its particles moved continuously as "
@@ -118,10 +124,12 @@ def main(argv=None):
             for r_dx in a.r_dx:
                 for shape in a.shape:
                     for spread in a.spread:
-                        t0 = time.perf_counter()
-                        row = curvature_p2(dim, r_dx, eps, spread=spread, shape=shape)
-                        row["wall_s"] = round(time.perf_counter() - t0, 2)
-                        print(json.dumps(row), flush=True)
+                        for ti in a.to_interface:
+                            t0 = time.perf_counter()
+                            row = curvature_p2(dim, r_dx, eps, spread=spread, shape=shape,
+                                               to_interface=bool(ti))
+                            row["wall_s"] = round(time.perf_counter() - t0, 2)
+                            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":

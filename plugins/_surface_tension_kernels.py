@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numba as nb
+import numpy as np
 
 
 @nb.njit(parallel=True, cache=True)
@@ -238,3 +239,53 @@ def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
         s = gamma * kappa[i] / rho_ref[i]
         for k in range(acc.shape[1]):
             acc[i, k] += s * grad[i, k]
+
+
+def planar_depth_table(dim, n=2001):
+    """The depth below a planar interface, in units of ``h``, as a function of the
+    smoothed colour: ``u[k]`` for ``C - 1/2 = 0.5 k / (n - 1)``.
+
+    Across a planar interface on a continuum the Shepard colour at depth ``t`` (measured
+    into the dispersed fluid) is ``C(t) = 1/2 + int_0^t W1``, with ``W1`` the kernel
+    integrated over the ``dim - 1`` directions along the interface; the table inverts
+    that profile (``u`` rises from 0 at ``C = 1/2`` to the support's 2 at ``C = 1``)."""
+    from sphframe.kernel import SUPPORT, kernel_values
+    x = np.linspace(0.0, SUPPORT, 4001)                # depth / h, h = 1
+    if dim == 2:                                       # W1(x) = 2 int_0^inf W(sqrt(x^2+y^2)) dy
+        y = np.linspace(0.0, SUPPORT, 4001)
+        r = np.sqrt(x[:, None] ** 2 + y[None, :] ** 2)
+        w = kernel_values(r.ravel(), 1.0, 2)[0].reshape(r.shape)
+        w1 = 2.0 * np.trapezoid(w, y, axis=1)
+    else:                                              # W1(x) = 2 pi int_|x|^2 W(r) r dr
+        r = np.linspace(0.0, SUPPORT, 4001)
+        wr = kernel_values(r, 1.0, 3)[0] * r
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (wr[1:] + wr[:-1]) * np.diff(r))))
+        w1 = 2.0 * np.pi * (cum[-1] - np.interp(x, r, cum))
+    prof = np.concatenate(([0.0], np.cumsum(0.5 * (w1[1:] + w1[:-1]) * np.diff(x))))
+    prof *= 0.5 / prof[-1]                             # C - 1/2, exactly 1/2 at the support
+    return np.interp(np.linspace(0.0, 0.5, n), prof, x)
+
+
+@nb.njit(parallel=True, cache=True)
+def curvature_to_interface(kappa, valid, colour, depth, h, dim, limit, n_fluid):
+    """Carry each reliable curvature along its normal to the interface, the ``C = 1/2``
+    level: ``kappa_0 = kappa / (1 + kappa t / (dim - 1))`` with ``t`` the particle's depth
+    below the interface read from its colour (``depth``: :func:`planar_depth_table`, in
+    units of ``h``; negative outside the dispersed fluid). A sphere's level sets at depth
+    ``t`` have ``kappa = 2 / (r - t)``, so this returns ``2 / r`` on every one of them (a
+    cylinder's the same with ``dim - 1 = 1``). ``|kappa t / (dim - 1)|`` is capped at
+    ``limit`` where a level set's radius is comparable with its depth."""
+    m = depth.shape[0] - 1
+    d1 = dim - 1.0
+    for i in nb.prange(n_fluid):
+        if valid[i] == 0:
+            continue
+        u = colour[i] - 0.5
+        s = 1.0 if u >= 0.0 else -1.0
+        a = min(abs(u), 0.5) * 2.0 * m
+        k0 = min(int(a), m - 1)
+        fr = a - k0
+        t = s * h * (depth[k0] + fr * (depth[k0 + 1] - depth[k0]))
+        x = kappa[i] * t / d1
+        x = min(max(x, -limit), limit)
+        kappa[i] = kappa[i] / (1.0 + x)

@@ -73,6 +73,23 @@ drop is 2-7 % lower. A released ellipse's mode-2 frequency
 omega^2 is 2.6 % below ``band``'s with ``interface``, 4.0 % above with ``fringe``, the gaps
 closing with resolution. So ``band`` stays the default.
 
+Carrying the curvature to the interface (``to_interface=True``). Before it is spread,
+each reliable ``-div n`` is the curvature of the level set of C through its particle,
+not of the interface: a sphere's level set at depth ``t`` below it has ``2 / (r - t)``.
+With ``to_interface`` each is carried along its normal to the ``C = 1/2`` level,
+``kappa_0 = kappa / (1 + kappa t / (dim - 1))``, the depth ``t`` read from the particle's
+colour through the profile a planar interface has on a continuum (``C(t) = 1/2 + int_0^t
+W1``, with ``W1`` the kernel integrated along the interface; exact for spheres and
+circles, the mean of the principal curvatures' shifts elsewhere, capped at ``|kappa t /
+(dim - 1)| <= 0.5``). Unlike ``interface`` it fits nothing and smooths nothing along the
+interface, and it works with ``band`` and ``fringe`` alike. On the lattice circle and
+sphere at rest the band's inner / outer curvature goes from 1.134 to 0.963 (2D, r = 8
+dx) and from 1.216 to 0.966 (3D, r = 6 dx). It is the default: at every multi-phase
+case's default (README, "Curvature carried to the interface") every verdict that passed
+still passes, ``laplace-3d`` goes from +2.27 % (fail) to +1.35 % (pass), ``ehd-drop-3d``'s
+judged ratios from 1.14-1.23 to 1.05-1.12, and the coarse light drop's spurious capillary
+number from 0.022 to 0.007 (the strained sphere's P2 curvature at 6 dx: 0.86 -> 0.91).
+
 Time-step limit: ``0.25 sqrt(rho_mean h^3 / (2 pi gamma))`` with ``rho_mean`` the mean
 density of the two fluids at the interface (Brackbill et al. 1992: a capillary wave moves
 the mass of both sides; :func:`sphframe.timestep.interface_density`). It had ``rho_min``,
@@ -105,13 +122,17 @@ from ._surface_tension_kernels import (
     csf_acceleration,
     curvature,
     curvature_at_interface,
+    curvature_to_interface,
     extend_fitted,
     normal_weights,
+    planar_depth_table,
     unit_normals,
 )
 
 #: how the curvature is spread over the band (see the module notes)
 SPREADS = ("band", "fringe", "interface")
+#: the largest |kappa t / (dim - 1)| the carrying to the interface applies
+TO_INTERFACE_LIMIT = 0.5
 
 
 class SurfaceTension(Plugin):
@@ -123,7 +144,7 @@ class SurfaceTension(Plugin):
     requires = ("correction_fluid",)
 
     def __init__(self, gamma=0.0728, normal_threshold=0.05, density_weighted=True,
-                 balanced=True, spread="band"):
+                 balanced=True, spread="band", to_interface=True):
         self.gamma = check_number("surface_tension", "gamma", gamma, lo=0.0)
         self.normal_threshold = check_number("surface_tension", "normal_threshold",
                                              normal_threshold, lo=0.0, hi=1.0, lo_open=True)
@@ -138,11 +159,14 @@ class SurfaceTension(Plugin):
                              f"particle takes the curvature of the C = 1/2 level nearby), "
                              f"got {spread!r}")
         self.spread = spread
+        # each reliable curvature carried along its normal to C = 1/2 before the spreading
+        self.to_interface = check_flag("surface_tension", "to_interface", to_interface)
 
     def params(self):
         return {"gamma": self.gamma, "units": "N m-1", "normal_threshold_times_h":
                 self.normal_threshold, "density_weighted": self.density_weighted,
-                "balanced": self.balanced, "spread": self.spread}
+                "balanced": self.balanced, "spread": self.spread,
+                "to_interface": self.to_interface}
 
     @hookimpl
     def sph_validate(self, scene):
@@ -177,6 +201,8 @@ class SurfaceTension(Plugin):
         self._valid = np.zeros(nf, dtype=np.int64)
         self._reliable = np.zeros(nf, dtype=np.bool_)
         self._kraw = np.zeros(nf)
+        if self.to_interface:                      # depth below a planar interface, from C
+            self._depth = planar_depth_table(state.dim)
         if self.spread == "interface":             # the fit's values and where it applies
             self._kfit = np.zeros(nf)
             self._fitted = np.zeros(nf, dtype=np.int8)
@@ -201,6 +227,9 @@ class SurfaceTension(Plugin):
         unit_normals(grad, nf, self.normal_threshold / state.h, state["normal"], self._valid)
         curvature(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
                   state["normal"], self._valid, nf, self._kraw)
+        if self.to_interface:
+            curvature_to_interface(self._kraw, self._valid, col, self._depth, state.h,
+                                   state.dim, TO_INTERFACE_LIMIT, nf)
         # spread over the band: the |grad C|-weighted mean of the reliable curvatures
         normal_weights(grad, self._valid, nf, self._weight)
         if self.spread == "interface":

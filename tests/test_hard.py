@@ -34,8 +34,10 @@ def test_laplace_drop_density_ratio_1000_viscosity_ratio_100():
     t = 0.0192 s (the span and tolerance of the former test, then 1.5e-5 in 1500 steps)
     and 6.8e-3 by t = 1.92 s, against the laplace case's area tolerance of 1 % (validation
     table); kinetic energy at most 2.3e-6 of the surface energy 2 pi r gamma; capillary
-    number of the spurious currents at most 0.022 (the pressure-jump diagnostic is NaN at
-    this resolution: no particle lies deeper than 3h inside the drop).
+    number of the spurious currents at most 0.022, 0.0070 with the curvature carried to the
+    interface (``to_interface``, the default since; area drift 1.8e-3 by t = 1.92 s) (the
+    pressure-jump diagnostic is NaN at this resolution: no particle lies deeper than 3h
+    inside the drop).
     """
     n_steps = 1500
     sc = laplace_scene(20, rho_ratio=1000, mu_ratio=100)

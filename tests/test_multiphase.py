@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -240,7 +242,7 @@ def test_shifting_at_an_interface_keeps_its_place(mode):
         assert np.abs(dr[near, 0]).max() > 1e-4
 
 
-def _band_curvature(dim, r_dx, spread):
+def _band_curvature(dim, r_dx, spread, to_interface=False):
     """(inner, outer): the mean curvature (over its lattice value, (dim - 1) / r) that
     ``surface_tension`` puts on the inner (0.75 < C < 0.95) and outer (0.05 < C < 0.25)
     parts of the band of a lattice circle or sphere at rest."""
@@ -252,8 +254,8 @@ def _band_curvature(dim, r_dx, spread):
     region = Sphere(centre, r) if dim == 3 else Circle(centre, r)
     sc = Scene(domain=Box(*(side,) * dim), dx=r / r_dx,
                fluids=[Fluid("b", rho=1.0, mu=0.1), Fluid("d", rho=1.0, mu=0.1, region=region)],
-               physics=[SurfaceTension(1.0, spread=spread)], boundaries=[Walls()],
-               shifting=False)
+               physics=[SurfaceTension(1.0, spread=spread, to_interface=to_interface)],
+               boundaries=[Walls()], shifting=False)
     st = Simulation(sc).state
     nf = st.n_fluid
     col = st["colour"][:nf]
@@ -274,3 +276,34 @@ def test_interface_spreading_carries_the_interfaces_curvature_across_the_band(di
     inner, outer = _band_curvature(dim, r_dx, "interface")
     assert inner / outer == pytest.approx(1.0, abs=0.03)
     assert inner == pytest.approx(1.0, abs=0.05) and outer == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.parametrize("dim, r_dx", [(2, 8.0), (3, 6.0)])
+@pytest.mark.parametrize("spread", ["band", "fringe"])
+def test_curvature_carried_to_the_interface_is_the_same_across_the_band(dim, r_dx, spread):
+    """``to_interface=True`` carries each reliable curvature along its normal to the
+    ``C = 1/2`` level (kappa / (1 + kappa t / (dim - 1)), t the depth read from C), so the
+    band no longer grades from the inner level sets' curvature to the outer ones'
+    (measured inner / outer: band 1.134 -> 0.963 in 2D at r = 8 dx, 1.216 -> 0.966 in 3D
+    at r = 6 dx; fringe 1.207 -> 0.945, 1.366 -> 0.965), and both parts read the
+    sphere's (circle's) own curvature within 5 % (0.988-1.047)."""
+    inner, outer = _band_curvature(dim, r_dx, spread)
+    assert inner / outer > 1.1
+    inner, outer = _band_curvature(dim, r_dx, spread, to_interface=True)
+    assert inner / outer == pytest.approx(1.0, abs=0.06)
+    assert inner == pytest.approx(1.0, abs=0.05) and outer == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.parametrize("dim, slope", [(2, 15.0 / (7.0 * math.pi)), (3, 0.7)])
+def test_planar_depth_table_inverts_the_smoothed_step(dim, slope):
+    """The depth below a planar interface as a function of the colour: 0 at C = 1/2, the
+    support (2 h) at C = 1, monotone, and near C = 1/2 the inverse of the profile's
+    slope, the kernel integrated over the interface's directions at zero depth (2D:
+    2 A_2 h int_0^2 w dq = 15 / (7 pi); 3D: 2 pi A_3 h^2 int_0^2 w q dq = 0.7)."""
+    from sphframe.plugins._surface_tension_kernels import planar_depth_table
+
+    u = planar_depth_table(dim, n=2001)
+    assert u[0] == 0.0 and u[-1] == pytest.approx(2.0)
+    assert np.all(np.diff(u) > 0)
+    dc = 0.5 / 2000
+    assert u[4] / (4 * dc) == pytest.approx(1.0 / slope, rel=1e-3)
