@@ -255,7 +255,7 @@ def planar_depth_table(dim, n=2001):
         y = np.linspace(0.0, SUPPORT, 4001)
         r = np.sqrt(x[:, None] ** 2 + y[None, :] ** 2)
         w = kernel_values(r.ravel(), 1.0, 2)[0].reshape(r.shape)
-        w1 = 2.0 * np.trapezoid(w, y, axis=1)
+        w1 = 2.0 * (0.5 * (w[:, 1:] + w[:, :-1]) * np.diff(y)).sum(axis=1)   # trapezoid rule
     else:                                              # W1(x) = 2 pi int_|x|^2 W(r) r dr
         r = np.linspace(0.0, SUPPORT, 4001)
         wr = kernel_values(r, 1.0, 3)[0] * r
