@@ -7,8 +7,10 @@ corrected gradient; unit normals ``n = grad C / |grad C|`` only where
 only, then spread over the whole band as the ``|grad C|``-weighted mean of the reliable
 values nearby; force density ``f = gamma kappa grad C``.
 
-The threshold defaults to 0.05/h. Across the interface ``|grad C|`` peaks near ``0.3/h``
-(C rises from 0 to 1 over about two smoothing lengths each side); far from it the colour of
+The threshold defaults to 0.05/h. Across the interface ``|grad C|`` peaks near ``0.5/h``
+on a lattice (0.49/h measured on a lattice circle of r = 10 dx; a planar interface on a
+continuum has ``15 / (7 pi h)`` = 0.68/h in 2D, 0.7/h in 3D: C rises from 0 to 1 over two
+smoothing lengths each side); far from it the colour of
 a uniform neighbourhood has a gradient at round-off. 0.05/h keeps the inner part of the
 band, where ``n`` is well defined, and drops its fringes, where a few stray neighbours
 would set the direction (the spurious-current source the paper names in section 5.1).
