@@ -34,7 +34,7 @@ import numpy as np
 
 
 def curvature_p2(dim, r_dx, eps, box_over_r=5.0, spread="band", shape="cut",
-                 to_interface=False):
+                 to_interface=True):
     from sphframe import Box, Circle, Ellipse, Ellipsoid, Fluid, Scene, Simulation, Sphere
     from sphframe.plugins import SurfaceTension, Walls
 
@@ -101,9 +101,9 @@ def main(argv=None):
     ap.add_argument("--eps", type=float, nargs="+", default=[0.3])
     ap.add_argument("--spread", nargs="+", default=["band", "fringe"],
                     help="the surface_tension plugin's curvature spreading")
-    ap.add_argument("--to-interface", type=int, nargs="+", default=[0], choices=[0, 1],
-                    help="1: each reliable curvature carried to the C = 1/2 level before "
-                         "it is spread (SurfaceTension(to_interface=True))")
+    ap.add_argument("--to-interface", type=int, nargs="+", default=[1], choices=[0, 1],
+                    help="SurfaceTension(to_interface=...): 1 (the default) carries each "
+                         "curvature to the C = 1/2 level before it is spread")
     ap.add_argument("--shape", nargs="+", default=["cut"], choices=["cut", "strained"],
                     help="cut: the lattice cut to the spheroid (ellipse); strained: a lattice "
                          "sphere (circle) strained into it, its particles moved continuously as "

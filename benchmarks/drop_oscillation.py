@@ -25,7 +25,8 @@ import time
 import numpy as np
 
 
-def oscillation(r_dx, spread="band", mu=0.02, eps=0.15, box=8.0, t_end=8.0, every=0.05):
+def oscillation(r_dx, spread="band", mu=0.02, eps=0.15, box=8.0, t_end=8.0, every=0.05,
+                to_interface=True):
     """One run; returns a dict with the fitted ``omega``, ``beta`` and their context."""
     from scipy.optimize import curve_fit
 
@@ -39,7 +40,8 @@ def oscillation(r_dx, spread="band", mu=0.02, eps=0.15, box=8.0, t_end=8.0, ever
     scene = Scene(domain=Box(side, side), dx=r / r_dx,
                   fluids=[Fluid("outer", rho=1.0, mu=mu),
                           Fluid("drop", rho=1.0, mu=mu, region=shape)],
-                  physics=["viscosity", SurfaceTension(1.0, spread=spread)],
+                  physics=["viscosity",
+                           SurfaceTension(1.0, spread=spread, to_interface=to_interface)],
                   boundaries=[Walls()])
     sim = Simulation(scene, threads=1)
     st = sim.state
@@ -67,7 +69,8 @@ def oscillation(r_dx, spread="band", mu=0.02, eps=0.15, box=8.0, t_end=8.0, ever
 
     omega_r = np.sqrt(2 * (2**2 - 1) / 2.0)     # n (n^2 - 1) gamma / ((rho_i + rho_o) r^3)
     p, _ = curve_fit(model, t, d, p0=[d[0], 0.1, omega_r, 0.0, 0.0])
-    return {"r_dx": r_dx, "spread": spread, "mu": mu, "eps": eps, "box_over_r": box,
+    return {"r_dx": r_dx, "spread": spread, "to_interface": to_interface, "mu": mu,
+            "eps": eps, "box_over_r": box,
             "omega": float(abs(p[2])), "omega_rayleigh": float(omega_r),
             "omega_ratio": float(abs(p[2]) / omega_r),
             "stiffness_ratio": float((p[2] / omega_r) ** 2), "damping": float(p[1]),
@@ -80,6 +83,9 @@ def main(argv=None):
     ap.add_argument("--r-dx", type=float, nargs="+", default=[8.0, 12.0])
     ap.add_argument("--spread", nargs="+", default=["band"],
                     help="the surface_tension plugin's curvature spreading")
+    ap.add_argument("--to-interface", type=int, nargs="+", default=[1], choices=[0, 1],
+                    help="SurfaceTension(to_interface=...): 1 (the default) carries each "
+                         "curvature to the C = 1/2 level before it is spread")
     ap.add_argument("--mu", type=float, default=0.02, help="viscosity of both fluids")
     ap.add_argument("--eps", type=float, default=0.15, help="initial aspect: a = r (1 + eps)")
     a = ap.parse_args(argv)
@@ -95,7 +101,9 @@ def main(argv=None):
         raise SystemExit(f"--mu must be > 0, got {a.mu}")
     for r_dx in a.r_dx:
         for spread in a.spread:
-            print(json.dumps(oscillation(r_dx, spread, mu=a.mu, eps=a.eps)), flush=True)
+            for ti in a.to_interface:
+                print(json.dumps(oscillation(r_dx, spread, mu=a.mu, eps=a.eps,
+                                             to_interface=bool(ti))), flush=True)
     return 0
 
 

@@ -77,15 +77,17 @@ def test_time_to_accuracy_rejects_other_cases():
 def test_csf_curvature_of_an_ellipse_converges_to_the_exact_one():
     """The restoring (cos 2 theta) part of the CSF curvature on an ellipse of aspect 1.69:
     0.70 / 0.89 / 0.94 / 0.98 / 1.01 of the exact one at r = 4 / 6 / 8 / 12 / 16 dx
-    (benchmarks/csf_curvature.py); at 16 dx within 5 %."""
+    (benchmarks/csf_curvature.py, before the curvature was carried to the interface; with
+    it 0.887 at 6 dx and 1.019 at 16 dx); at 16 dx within 5 %."""
     row = _bench("csf_curvature").curvature_p2(2, 16.0, 0.3)
     assert abs(row["k2_ratio"] - 1.0) < 0.05
     assert row["k0_r"] == pytest.approx(row["k0_exact_r"], rel=0.02)
 
 
 def test_fringe_spreading_keeps_more_of_the_restoring_curvature():
-    """At r = 6 dx the band-wide spreading keeps 0.89 (2D) / 0.82 (3D) of the ellipse's
-    and spheroid's P2 curvature, ``spread="fringe"`` 0.97 / 0.90."""
+    """At r = 6 dx the band-wide spreading keeps 0.887 (2D) / 0.869 (3D) of the ellipse's
+    and spheroid's P2 curvature, ``spread="fringe"`` 0.954 / 0.941 (0.890 / 0.820 and
+    0.971 / 0.902 without ``to_interface``)."""
     bench = _bench("csf_curvature")
     for dim in (2, 3):
         band = bench.curvature_p2(dim, 6.0, 0.3, spread="band")["k2_ratio"]
@@ -95,8 +97,9 @@ def test_fringe_spreading_keeps_more_of_the_restoring_curvature():
 
 def test_a_continuously_strained_circle_has_its_exact_restoring_curvature_with_fringe():
     """A lattice circle strained onto an ellipse (``shape="strained"``, particles moved as
-    a flow moves them, r = 6 dx, aspect 1.14): ``fringe`` reads 1.01 of the exact P2
-    curvature, ``band`` 0.94, each within 3 % of that."""
+    a flow moves them, r = 6 dx, aspect 1.14): ``fringe`` reads 0.992 of the exact P2
+    curvature, ``band`` 0.939 (1.011 and 0.943 without ``to_interface``), each within 3 %
+    of 1 and 0.94."""
     bench = _bench("csf_curvature")
     fringe = bench.curvature_p2(2, 6.0, 0.065, spread="fringe", shape="strained")
     band = bench.curvature_p2(2, 6.0, 0.065, spread="band", shape="strained")
@@ -126,9 +129,10 @@ def test_the_stokes_response_to_a_mode2_force_layer_is_the_exact_one():
 
 def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
     """The 2D drop released as an ellipse (r = 8 dx, eps 0.15, Oh 0.02) oscillates in
-    mode 2 and decays; its frequency, 0.856 of Rayleigh's inviscid one with ``band``
-    (0.894 at 12 dx), sits below it by the viscous shift and the curvature the band loses,
-    so it must lie between 0.8 and 0.95 of it."""
+    mode 2 and decays; its frequency, 0.849 of Rayleigh's inviscid one with ``band``
+    (0.888 at 12 dx; 0.856 and 0.894 without ``to_interface``), sits below it by the
+    viscous shift and the curvature the band loses, so it must lie between 0.8 and 0.95
+    of it."""
     row = _bench("drop_oscillation").oscillation(8.0, "band")
     assert 0.8 < row["omega_ratio"] < 0.95, row
     # the lattice ellipse starts at the continuous one's (a - b) / (a + b) (0.1376 there)
