@@ -7,6 +7,7 @@ type of ``rz`` as the core's do (:mod:`sphframe.pairs`: a 1D array of z separati
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
@@ -241,6 +242,7 @@ def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
             acc[i, k] += s * grad[i, k]
 
 
+@functools.lru_cache(maxsize=8)
 def planar_depth_table(dim, n=2001):
     """The depth below a planar interface, in units of ``h``, as a function of the
     smoothed colour: ``u[k]`` for ``C - 1/2 = 0.5 k / (n - 1)``.
@@ -248,7 +250,9 @@ def planar_depth_table(dim, n=2001):
     Across a planar interface on a continuum the Shepard colour at depth ``t`` (measured
     into the dispersed fluid) is ``C(t) = 1/2 + int_0^t W1``, with ``W1`` the kernel
     integrated over the ``dim - 1`` directions along the interface; the table inverts
-    that profile (``u`` rises from 0 at ``C = 1/2`` to the support's 2 at ``C = 1``)."""
+    that profile (``u`` rises from 0 at ``C = 1/2`` to the support's 2 at ``C = 1``).
+    It depends on the dimension only (depths are in units of ``h``), so it is computed
+    once per ``(dim, n)`` and shared, read-only."""
     from sphframe.kernel import SUPPORT, kernel_values
     x = np.linspace(0.0, SUPPORT, 4001)                # depth / h, h = 1
     if dim == 2:                                       # W1(x) = 2 int_0^inf W(sqrt(x^2+y^2)) dy
@@ -263,7 +267,9 @@ def planar_depth_table(dim, n=2001):
         w1 = 2.0 * np.pi * (cum[-1] - np.interp(x, r, cum))
     prof = np.concatenate(([0.0], np.cumsum(0.5 * (w1[1:] + w1[:-1]) * np.diff(x))))
     prof *= 0.5 / prof[-1]                             # C - 1/2, exactly 1/2 at the support
-    return np.interp(np.linspace(0.0, 0.5, n), prof, x)
+    table = np.interp(np.linspace(0.0, 0.5, n), prof, x)
+    table.setflags(write=False)
+    return table
 
 
 @nb.njit(parallel=True, cache=True)
