@@ -128,6 +128,25 @@ def _neighbour_cell(c, nc, periodic, period):
     return c, 0.0, True
 
 
+@nb.njit(cache=True, inline="always")
+def _gap2(p, c, nc, lo, width, shift, periodic):
+    """Squared distance from coordinate ``p`` to the slab of cell ``c`` (of ``nc``, each
+    ``width`` wide from ``lo``) seen through the image ``shift``; a lower bound, never
+    more than the distance to any particle the cell holds. On an open axis the end cells
+    also hold whatever lies past the box (the search clamps it into them), so their outer
+    side is open. The slab is widened by a millionth of a cell for the rounding of the
+    cell index."""
+    a = lo + c * width + shift
+    b = a + width
+    eps = 1e-6 * width
+    g = 0.0
+    if p < a - eps and (periodic or c > 0):
+        g = a - eps - p
+    elif p > b + eps and (periodic or c < nc - 1):
+        g = p - b - eps
+    return g * g
+
+
 @nb.njit(parallel=True, cache=True)
 def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap, nbr,
                 count, zmark, sub=1):
@@ -137,7 +156,10 @@ def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
     order; one layer in 2D); a neighbour cell reached across a periodic side carries the
     image shift of its particles, so the distance test needs no rounding. ``zmark``: a 1D
     array in 3D, :data:`NO_Z` in 2D (numba compiles the 2D search without z code).
-    ``sub``: cells per search radius (the scan covers ``sub`` cells each way).
+    ``sub``: cells per search radius (the scan covers ``sub`` cells each way). A cell
+    whose slab lies farther from the particle than the radius is skipped before its
+    particles are read (:func:`_gap2`; in 3D a third to a half of the ``5^3`` cells): the
+    candidates and their order are those of the full scan.
     """
     three = zmark.ndim == 1
     per_x = period[0] > 0.0
@@ -145,6 +167,9 @@ def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
     per_z = three and period[2] > 0.0
     z0 = -sub if three else 0
     z1 = sub + 1 if three else 1
+    wx = 1.0 / inv[0]
+    wy = 1.0 / inv[1]
+    wz = 1.0 / inv[2] if three else 0.0
     for i in nb.prange(n_query):
         xi = x[i, 0]
         yi = x[i, 1]
@@ -159,13 +184,21 @@ def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
             nz, sz, ok = _neighbour_cell(cz + dz, ncz, per_z, period[2] if three else 0.0)
             if not ok:
                 continue
+            gz = _gap2(zi, nz, ncz, lo[2], wz, sz, per_z) if three else 0.0
+            if gz >= r2max:
+                continue
             for dy in range(-sub, sub + 1):
                 ny, sy, ok = _neighbour_cell(cy + dy, ncy, per_y, period[1])
                 if not ok:
                     continue
+                gyz = gz + _gap2(yi, ny, ncy, lo[1], wy, sy, per_y)
+                if gyz >= r2max:
+                    continue
                 for dxc in range(-sub, sub + 1):
                     nx_, sx, ok = _neighbour_cell(cx + dxc, ncx, per_x, period[0])
                     if not ok:
+                        continue
+                    if gyz + _gap2(xi, nx_, ncx, lo[0], wx, sx, per_x) >= r2max:
                         continue
                     c = (nz * ncy + ny) * ncx + nx_
                     s = np.uint64(start[c])
@@ -207,6 +240,17 @@ def _min_image(d, period, half):
     return d
 
 
+@nb.njit(cache=True, error_model="numpy")
+def _kernel_pass(w, f, h, a):
+    """``W`` and ``F`` in place of the squared distances held in ``w`` (``f`` receives
+    ``F``). A loop of its own so that it runs on SIMD lanes: the division-by-zero check of
+    numba's default error model (a branch per division) kept it scalar, 3x slower. The
+    divisions are guarded in :func:`w_and_f_scaled` itself, and every operation is the
+    correctly rounded IEEE one either way, so the values are the same bits."""
+    for k in range(w.shape[0]):
+        w[k], f[k] = w_and_f_scaled(math.sqrt(w[k]), h, a)
+
+
 @nb.njit(parallel=True, cache=True)
 def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_out, ry_out,
             rz_out, w_out, f_out, chunk_count):
@@ -217,6 +261,14 @@ def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_o
     from slot ``cand_off[chunk_start[c]]`` and reports how many in ``chunk_count[c]``.
     ``offsets`` are relative to the same origin (the caller closes the gaps between
     chunks). Positions must lie in the periodic box, so one period corrects a separation.
+
+    Two passes per chunk. The first writes every candidate into the next free slot and
+    advances the slot only if the candidate is within ``2h`` (a rejected one is
+    overwritten by the next), with its squared distance in ``w_out``: no branch on the
+    test, whose outcome is random (a third to a half of the candidates fail it at the full
+    skin; mispredicting it cost about half of a 3D refresh). A slot is never past the
+    candidate being read, so a chunk stays within its own candidates' slots. The second
+    pass turns the squared distances into ``W`` and ``F`` (:func:`_kernel_pass`).
     """
     three = rz_out.ndim == 1
     r2max = (SUPPORT * h) ** 2
@@ -244,21 +296,17 @@ def _refine(x, cand_off, cand_j, chunk_start, period, h, a, offsets, j_out, rx_o
                 rx = _min_image(xi - x[jj, 0], px, hx)
                 ry = _min_image(yi - x[jj, 1], py, hy)
                 r2 = rx * rx + ry * ry
-                rz = 0.0
+                j_out[o] = jj
+                rx_out[o] = rx
+                ry_out[o] = ry
                 if three:
                     rz = _min_image(zi - x[jj, 2], pz, hz)
                     r2 += rz * rz
-                if r2 < r2max:
-                    j_out[o] = jj
-                    rx_out[o] = rx
-                    ry_out[o] = ry
-                    if three:
-                        rz_out[o] = rz
-                    w, f = w_and_f_scaled(math.sqrt(r2), h, a)
-                    w_out[o] = w
-                    f_out[o] = f
-                    o += one
+                    rz_out[o] = rz
+                w_out[o] = r2
+                o += np.uint64(r2 < r2max)
                 k += one
+        _kernel_pass(w_out[o0:o], f_out[o0:o], h, a)
         chunk_count[c] = o - o0
 
 

@@ -310,3 +310,33 @@ def test_neighbour_indices_are_unsigned():
     space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.zeros(2))
     nb = Neighbours(space, H).build(x, 200)
     assert nb.j.dtype == np.uint32
+
+
+@pytest.mark.parametrize("period", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 0.9, 0.8)])
+def test_3d_candidates_are_every_particle_within_the_search_radius(period):
+    """The 3D search skips the cells of its 5^3 scan that lie beyond the radius; the
+    candidates must still be every particle within 2h + skin (minimum image), including
+    particles past an open side, which the search files in the end cells."""
+    ext = np.array([1.0, 0.9, 0.8])
+    rng = np.random.default_rng(13)
+    x = rng.uniform(0.0, 1.0, (1500, 3)) * ext
+    per = np.array(period)
+    # small clusters outside the open sides, farther than the radius (0.125) from the
+    # box: the search files them in the end cells, whose slabs they lie beyond
+    for k in range(3):
+        if per[k] == 0.0:
+            x[k * 10:k * 10 + 5, k] = ext[k] + 0.13 + 0.002 * np.arange(5)
+            x[k * 10 + 5:k * 10 + 10, k] = -0.13 - 0.002 * np.arange(5)
+    h, skin = 0.05, 0.025
+    nb = Neighbours(Space(lo=np.zeros(3), hi=ext, period=per), h, skin=skin).build(x, 1500)
+    assert nb.sub == 2 and min(nb.ncx, nb.ncy, nb.ncz) >= 5
+    d = x[:, None, :] - x[None, :, :]
+    for k in range(3):
+        if per[k] > 0:
+            d[..., k] -= per[k] * np.round(d[..., k] / per[k])
+    r2 = (d * d).sum(axis=2)
+    np.fill_diagonal(r2, np.inf)
+    radius2 = (2 * h + skin) ** 2
+    for i in range(1500):
+        got = np.sort(nb.cand_j[nb.cand_offsets[i]:nb.cand_offsets[i + 1]].astype(np.int64))
+        np.testing.assert_array_equal(got, np.nonzero(r2[i] < radius2)[0])
