@@ -4,6 +4,7 @@ in both dimensions (kernel normalisation, polynomial reproduction, pair symmetry
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -155,6 +156,55 @@ def test_gradient_of_several_components_is_each_components_own(dim, m):
     coef = rng.normal(size=(m, dim))
     g = op.gradient(st, nb, st.x @ coef.T)
     np.testing.assert_allclose(g, np.broadcast_to(coef, g.shape), atol=1e-10)
+
+
+def _wall_kinds(dim, kind):
+    sides = {"left": kind, "right": kind, "bottom": kind, "top": "no-slip"}
+    if dim == 3:
+        sides.update(back=kind, front=kind)
+    vel = {"top": (1.0, 0.0, 0.5)[:dim]}
+    return [Walls(**sides, velocity=vel)]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_velocity_laplacian_in_one_pass_is_each_components_own(dim):
+    """The viscous Laplacian of a velocity (all components in one pass over the pairs)
+    equals each component's own Laplacian bit for bit next to no-slip walls, one of them
+    moving, with a per-pair coefficient and a per-particle divisor."""
+    st, nb = box_model(dim, jitter=0.25, boundaries=_wall_kinds(dim, "no-slip"))
+    rng = np.random.default_rng(4)
+    u = rng.normal(size=(st.n, dim))
+    coef = rng.uniform(0.5, 2.0, nb.n_pairs)
+    div = rng.uniform(1.0, 3.0, st.n_fluid)
+    bc = st.boundary("v")
+    lap = op.laplacian(st, nb, u, coef=coef, bc=bc, divide=div)
+    assert np.any(bc.value != 0.0)
+    for c in range(dim):
+        one_bc = dataclasses.replace(bc, value=np.ascontiguousarray(bc.value[:, c:c + 1]))
+        one = op.laplacian(st, nb, np.ascontiguousarray(u[:, c]), coef=coef, bc=one_bc,
+                           divide=div)
+        assert np.array_equal(lap[:, c], one)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_free_slip_walls_leave_a_tangential_shear_alone_and_resist_a_normal_one(dim):
+    """Next to free-slip walls the viscous Laplacian of a uniform velocity along x is zero
+    wherever x is tangential (the bottom and top walls), and a uniform velocity into the
+    side walls is resisted there (the mirror reverses the normal component)."""
+    st, nb = box_model(dim, n=12, boundaries=[Walls(left="free-slip", right="free-slip",
+                                                     bottom="free-slip", top="free-slip",
+                                                     **({"back": "free-slip", "front": "free-slip"}
+                                                        if dim == 3 else {}))])
+    bc = st.boundary("v")
+    x = st.x[: st.n_fluid]
+    u = np.zeros((st.n, dim))
+    u[:, 0] = 1.0
+    lap = op.laplacian(st, nb, u, bc=bc)
+    sides = np.abs(x[:, 0] - 0.5) > 0.5 - SUPPORT * st.h
+    np.testing.assert_allclose(lap[~sides], 0.0, atol=1e-9)
+    near_left = x[:, 0] < st.dx
+    assert np.all(lap[near_left, 0] < -1.0)
+    np.testing.assert_allclose(lap[:, 1:], 0.0, atol=1e-9)
 
 
 @pytest.mark.parametrize("dim", [2, 3])
