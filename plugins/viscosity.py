@@ -99,6 +99,8 @@ class Viscosity(Plugin):
         self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
         self._rate = np.zeros(nf)
         self._mu_key = None
+        #: the geometry ``_rate`` was computed on (None: none yet)
+        self._rate_key = None
         self._w_mu = np.empty(0)
         dim = state.dim
         self._acc = np.zeros((nf, dim))
@@ -118,8 +120,11 @@ class Viscosity(Plugin):
         mu = state["mu"]
         mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
         self._mu_key = _geometry_key(nbrs)
+        # the time-step limit's stiffness from the same pass (sph_dt_limit reads it while
+        # the lists are these)
         own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
-                           divide=state.rho)
+                           divide=state.rho, rate=self._rate)
+        self._rate_key = self._mu_key
         acc += own
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
@@ -164,8 +169,12 @@ class Viscosity(Plugin):
             op.pair_mean(state, nbrs, state["mu"], self._mu_ij)
             self._mu_key = _geometry_key(nbrs)
         mu_ij = self._mu_ij
-        rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
-                                 divide=state.rho)
+        if self._rate_key == self._mu_key:
+            rate = self._rate
+        else:
+            rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
+                                     divide=state.rho)
+            self._rate_key = self._mu_key
         rmax = float(rate.max()) if state.n_fluid else 0.0
         if not rmax > 0.0:
             return None

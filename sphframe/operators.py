@@ -155,7 +155,7 @@ def divergence(state, nbrs, u, out=None, *, over="all", work=None):
 
 
 def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", divide=None,
-              floor=0.5, consistent=False, work=None, row_coef=None):
+              floor=0.5, consistent=False, work=None, row_coef=None, rate=None):
     """``div(c grad phi)`` at the fluid particles in pair form (see the module docstring).
 
     ``coef``: per-pair ``c_ij`` (:func:`pair_mean`; None: 1). ``bc``: the field's
@@ -176,6 +176,9 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     linear part instead of ``c_ij``: the correction then removes only the distribution's
     first moment (zero on a regular lattice) and not the jump of ``c_ij``, across which
     the gradient is one-sided and the removed part would be a spurious sink or source.
+    ``rate``: an optional (n_fluid,) array that receives :func:`laplacian_rate` of the same
+    arguments (for a velocity, from the same pass over the pairs: the viscous force and
+    its time-step limit read the pairs once).
     ``phi`` (n,) gives ``(n_fluid,)``, ``phi`` (n, m) gives ``(n_fluid, m)``."""
     if norm not in NORMS:
         raise ValueError(f"laplacian: norm must be one of {list(NORMS)}, got {norm!r}")
@@ -194,7 +197,10 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
                     state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
-                    rows, res.reshape(res.shape[0], u.shape[1]))
+                    rows, res.reshape(res.shape[0], u.shape[1]), NONE if rate is None else rate)
+    if rate is not None and not (grad.shape[0] == 0 and u.shape[1] in (2, 3)):
+        laplacian_rate(state, nbrs, rate, coef=coef, bc=bc, norm=norm, divide=divide,
+                       floor=floor)
     return res
 
 

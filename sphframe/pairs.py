@@ -297,7 +297,7 @@ def wall_distances(x, i, b, normal, offset, floor):
 
 @nb.njit(parallel=True, cache=True)
 def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
-              offset, floor, norm, tr_a, divide, grad, row_coef, out):
+              offset, floor, norm, tr_a, divide, grad, row_coef, out, rate):
     """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
     (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
     ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``2d / tr a_i`` (:data:`NORM_TRACE`) or
@@ -319,7 +319,9 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     zero on a lattice with its wall layers): the operator is then exact for linear fields
     on any particle distribution (first-order consistent), where the plain pair sum errs
     by the distribution's first moment times the gradient; it is no longer exactly
-    conservative. With ``row_coef``
+    conservative. ``rate`` (n_query,; length 0: none): for a field of two or three
+    components without ``grad``, also :func:`laplacian_rate` of the same arguments (one
+    pass; see :func:`_laplacian_rows`); not written otherwise. With ``row_coef``
     (n,) given (length 0: none), a fluid pair's linear part is weighted by the row's own
     coefficient ``c_i`` instead of ``c_ij``: the correction then removes the
     distribution's first moment ``sum_j V_j F_ij r_ij`` only (zero on a regular lattice),
@@ -336,7 +338,7 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     three = rz.ndim == 1
     if not has_grad and (m == 2 or m == 3):
         _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                        offset, floor, norm, tr_a, divide, out)
+                        offset, floor, norm, tr_a, divide, out, rate)
         return
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
@@ -406,16 +408,19 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
 
 @nb.njit(parallel=True, cache=True)
 def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
-                    floor, norm, tr_a, divide, out):
+                    floor, norm, tr_a, divide, out, rate):
     """:func:`laplacian` of a field of two or three components (a velocity) without the
     linear correction, in one pass over each row's pairs: the pair data is read once,
     not once per component (the viscous force at laplace-3d 32^3: 49 -> 19 ms; at Laplace
     200 x 200, 13 -> 4 ms). Each
     component's sum takes the same terms in the same order, each term evaluated as
     :func:`laplacian` does (``V_j c_ij F_ij`` first, then times the difference), so the
-    result is the same bit for bit."""
+    result is the same bit for bit. With ``rate`` (n_query,) given (length 0: none) it also
+    receives :func:`laplacian_rate` of the same arguments, summed in the same pass and
+    order (the viscous time-step limit, read from the forces' own pass)."""
     n = offsets.shape[0] - 1
     m = u.shape[1]
+    has_rate = rate.shape[0] > 0
     has_coef = coef.shape[0] > 0
     has_bc = kind.shape[0] > 0
     has_div = divide.shape[0] > 0
@@ -430,11 +435,13 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
+        sr = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             ck = coef[k] if has_coef else 1.0
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
+                sr -= q
                 s0 += q * (u0 - u[jj, 0])
                 s1 += q * (u1 - u[jj, 1])
                 if m == 3:
@@ -445,6 +452,7 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
                 di, db = wall_distances(x, i, jj, normal, offset, floor)
                 beta = 1.0 + db / di
                 q = vol[jj] * ck * f[k]
+                sr -= q * beta
                 s0 += q * (beta * (u0 - value[jj, 0]))
                 s1 += q * (beta * (u1 - value[jj, 1]))
                 if m == 3:
@@ -456,6 +464,7 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
                 for a in range(m):
                     en += (u[i, a] - value[jj, a]) * normal[jj, a]
                 q = vol[jj] * ck * f[k]
+                sr -= q * beta
                 s0 += q * (beta * en * normal[jj, 0])
                 s1 += q * (beta * en * normal[jj, 1])
                 if m == 3:
@@ -471,6 +480,8 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
         out[i, 1] = g * s1
         if m == 3:
             out[i, 2] = g * s2
+        if has_rate:
+            rate[i] = g * sr
 
 
 @nb.njit(parallel=True, cache=True)

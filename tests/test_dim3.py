@@ -170,15 +170,19 @@ def _wall_kinds(dim, kind):
 def test_velocity_laplacian_in_one_pass_is_each_components_own(dim):
     """The viscous Laplacian of a velocity (all components in one pass over the pairs)
     equals each component's own Laplacian bit for bit next to no-slip walls, one of them
-    moving, with a per-pair coefficient and a per-particle divisor."""
+    moving, with a per-pair coefficient and a per-particle divisor; the stiffness it
+    returns from the same pass is :func:`laplacian_rate`'s."""
     st, nb = box_model(dim, jitter=0.25, boundaries=_wall_kinds(dim, "no-slip"))
     rng = np.random.default_rng(4)
     u = rng.normal(size=(st.n, dim))
     coef = rng.uniform(0.5, 2.0, nb.n_pairs)
     div = rng.uniform(1.0, 3.0, st.n_fluid)
     bc = st.boundary("v")
-    lap = op.laplacian(st, nb, u, coef=coef, bc=bc, divide=div)
+    rate = np.full(st.n_fluid, np.nan)
+    lap = op.laplacian(st, nb, u, coef=coef, bc=bc, divide=div, rate=rate)
     assert np.any(bc.value != 0.0)
+    # the stiffness from the same pass is laplacian_rate's, bit for bit
+    assert np.array_equal(rate, op.laplacian_rate(st, nb, coef=coef, bc=bc, divide=div))
     for c in range(dim):
         one_bc = dataclasses.replace(bc, value=np.ascontiguousarray(bc.value[:, c:c + 1]))
         one = op.laplacian(st, nb, np.ascontiguousarray(u[:, c]), coef=coef, bc=one_bc,
