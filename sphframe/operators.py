@@ -56,8 +56,8 @@ from .pairs import (
 from .pairs import correction as _correction
 
 __all__ = ["gradient", "divergence", "laplacian", "laplacian_rate", "pair_mean", "shepard",
-           "interface_distance", "EllipticSolver", "correction_tensors", "number_density",
-           "MEANS", "NORMS"]
+           "interface_distance", "interfacial_terms", "EllipticSolver", "correction_tensors",
+           "number_density", "MEANS", "NORMS"]
 
 #: the pair means of :func:`pair_mean`
 MEANS = {"harmonic": pairs.HARMONIC, "arithmetic": pairs.ARITHMETIC, "path": pairs.PATH,
@@ -270,6 +270,31 @@ def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, 
         pairs.laminate(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, values, state.phase,
                        normal, state.n_fluid, res)
     return res
+
+
+def interfacial_terms(state, nbrs, phi, c, coef, acc_coef, source, acc, *,
+                      mean="defined"):
+    """Add an interfacial potential ``(phi, c)``'s terms in the projection's operators in
+    one pass over the pairs (:func:`sphframe.pairs.interfacial_terms`): the pair-form
+    Laplacian of ``c`` with the coefficients ``phi_ij coef_ij`` into ``source`` (n_fluid,)
+    and its corrected gradient (fluid neighbours) with the weights ``phi_ij acc_coef_ij``
+    into ``acc`` (n_fluid, dim); ``phi_ij`` is :func:`pair_mean`'s ``mean`` of ``phi``.
+    ``acc_coef`` may be ``coef`` itself. Returns False, doing nothing, for a mean that
+    needs more than the two values (``"path"``, ``"path_inverse"``, ``"laminate"``): the
+    caller then applies the operators one by one."""
+    if mean not in MEANS:
+        raise ValueError(f"interfacial_terms: mean must be one of {list(MEANS)}, got {mean!r}")
+    mode = MEANS[mean]
+    if mean == "laminate" or mode not in pairs.SIMPLE_MEANS:
+        return False
+    binv = _quantity(state, "correction_fluid", "interfacial_terms")
+    npair = nbrs.n_pairs
+    own = NONE if acc_coef is coef else acc_coef[:npair]
+    pairs.interfacial_terms(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f,
+                            state.vol, binv, np.asarray(phi, dtype=float),
+                            np.asarray(c, dtype=float), state.n_fluid, mode, coef[:npair],
+                            own, source, acc)
+    return True
 
 
 def interface_distance(state, nbrs, labels, out=None, *, r_close=1.5):

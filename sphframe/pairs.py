@@ -545,6 +545,73 @@ def shepard(offsets, j, w, w0, phi, n_limit, weight, out):
         out[i] = num / den if den > 0.0 else 0.0
 
 
+#: the means :func:`interfacial_terms` evaluates itself (they need no distance)
+SIMPLE_MEANS = (HARMONIC, ARITHMETIC, DEFINED)
+
+
+@nb.njit(cache=True, inline="always")
+def _simple_mean(ai, aj, mode):
+    """:func:`pair_mean`'s value of the pair ``(a_i, a_j)`` for :data:`HARMONIC`,
+    :data:`ARITHMETIC` and :data:`DEFINED` (see there)."""
+    if mode == HARMONIC:
+        return 2.0 * ai * aj / (ai + aj) if ai + aj != 0.0 else 0.0
+    if mode == ARITHMETIC:
+        return 0.5 * (ai + aj)
+    if ai == 0.0:
+        return aj
+    if aj == 0.0:
+        return ai
+    return 0.5 * (ai + aj)
+
+
+@nb.njit(parallel=True, cache=True)
+def interfacial_terms(offsets, j, rx, ry, rz, f, vol, binv, phi, c, n_fluid, mode, coef,
+                      acc_coef, source, acc):
+    """One interfacial potential ``(phi, c)`` applied with the projection's operators, in
+    one pass over the pairs: ``source[i] += 2 sum_j V_j phi_ij coef_ij F_ij (c_i - c_j)``
+    (the pressure equation's pair Laplacian of ``c``) and ``acc[i] += B_i sum_j V_j (c_j -
+    c_i) F_ij r_ij w_ij`` (the corrected gradient over fluid neighbours, ``w_ij = phi_ij
+    acc_coef_ij``, or ``phi_ij coef_ij`` when ``acc_coef`` is empty), with ``phi_ij``
+    :func:`pair_mean`'s ``mode`` (one of :data:`SIMPLE_MEANS`); wall pairs drop out of
+    both. Each term is evaluated as :func:`pair_mean`, :func:`laplacian` (``norm`` pair, no
+    condition) and :func:`gradient` evaluate it, in the same order, so the result is theirs
+    bit for bit, without the three pair arrays in between."""
+    n = offsets.shape[0] - 1
+    three = rz.ndim == 1
+    own_acc = acc_coef.shape[0] > 0
+    for i in nb.prange(n):
+        ci = c[i]
+        pi = phi[i]
+        s = 0.0
+        gx = 0.0
+        gy = 0.0
+        gz = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid:
+                continue
+            pij = _simple_mean(pi, phi[jj], mode)
+            ws = pij * coef[k]
+            vj = vol[jj]
+            cj = c[jj]
+            fk = f[k]
+            s += vj * ws * fk * (ci - cj)
+            q = vj * (cj - ci) * fk
+            q *= pij * acc_coef[k] if own_acc else ws
+            gx += q * rx[k]
+            gy += q * ry[k]
+            if three:
+                gz += q * rz[k]
+        source[i] += 2.0 * s
+        if three:
+            for a in range(3):
+                acc[i, a] += 1.0 * (binv[i, a, 0] * gx + binv[i, a, 1] * gy
+                                    + binv[i, a, 2] * gz)
+        else:
+            acc[i, 0] += 1.0 * (binv[i, 0, 0] * gx + binv[i, 0, 1] * gy)
+            acc[i, 1] += 1.0 * (binv[i, 1, 0] * gx + binv[i, 1, 1] * gy)
+
+
 @nb.njit(parallel=True, cache=True)
 def pair_mean(offsets, j, a, n_fluid, mode, dist, smooth, out):
     """Per-pair mean ``a_ij`` of a per-particle value ``a``; boundary pairs get ``a_i``
@@ -571,17 +638,8 @@ def pair_mean(offsets, j, a, n_fluid, mode, dist, smooth, out):
                 out[k] = 1.0 / ai if mode == PATH_INVERSE else ai
                 continue
             aj = a[jj]
-            if mode == HARMONIC:
-                out[k] = 2.0 * ai * aj / (ai + aj) if ai + aj != 0.0 else 0.0
-            elif mode == ARITHMETIC:
-                out[k] = 0.5 * (ai + aj)
-            elif mode == DEFINED:
-                if ai == 0.0:
-                    out[k] = aj
-                elif aj == 0.0:
-                    out[k] = ai
-                else:
-                    out[k] = 0.5 * (ai + aj)
+            if mode == HARMONIC or mode == ARITHMETIC or mode == DEFINED:
+                out[k] = _simple_mean(ai, aj, mode)
             elif aj == ai:
                 out[k] = 1.0 / ai if mode == PATH_INVERSE else ai
             else:

@@ -212,6 +212,36 @@ def test_free_slip_walls_leave_a_tangential_shear_alone_and_resist_a_normal_one(
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("mean", ["defined", "arithmetic", "harmonic"])
+def test_interfacial_terms_in_one_pass_equal_the_operators_one_by_one(dim, mean):
+    """The projection's interfacial potential terms (pair mean, pair Laplacian of the
+    potential's field, corrected gradient) from one pass over the pairs equal the three
+    operators applied one after another, bit for bit, with the corrector's own
+    coefficients and with the pressure equation's; a path mean is left to the caller."""
+    st, nb = box_model(dim, jitter=0.25)
+    nf = st.n_fluid
+    rng = np.random.default_rng(5)
+    phi = rng.normal(size=st.n)
+    phi[rng.random(st.n) < 0.3] = 0.0               # "no value here" for the defined mean
+    c = rng.normal(size=st.n)
+    coef = rng.uniform(0.5, 2.0, nb.n_pairs)
+    for acc_coef in (coef, rng.uniform(0.5, 2.0, nb.n_pairs)):
+        src0 = rng.normal(size=nf)
+        acc0 = rng.normal(size=(nf, dim))
+        src, acc = src0.copy(), acc0.copy()
+        assert op.interfacial_terms(st, nb, phi, c, coef, acc_coef, src, acc, mean=mean)
+        phi_ij = op.pair_mean(st, nb, phi, mean=mean)
+        ref_src = src0 + op.laplacian(st, nb, c, coef=phi_ij * coef, norm="pair")
+        ref_acc = acc0 + op.gradient(st, nb, c, weights=phi_ij * acc_coef)
+        assert np.array_equal(src, ref_src)
+        assert np.array_equal(acc, ref_acc)
+    assert not op.interfacial_terms(st, nb, phi, c, coef, coef, src, acc,
+                                    mean="path_inverse")
+    with pytest.raises(ValueError, match="mean must be one of"):
+        op.interfacial_terms(st, nb, phi, c, coef, coef, src, acc, mean="median")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_laplacian_of_quadratics_on_a_lattice(dim):
     """On the regular lattice away from walls the moment tensor is isotropic: every
     Laplacian form reproduces a general quadratic (cross terms included) to round-off

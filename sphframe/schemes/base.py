@@ -182,12 +182,17 @@ class Scheme:
         if not found:
             return
         npair = nb.n_pairs
-        self._pot_buf = op.pair_buffer(self._pot_buf, nb, rows=3)
-        phi_ij, w_src, w_acc = self._pot_buf[:, :npair]
         nf = st.n_fluid
         for items in found:
             for phi, c, *mean in items:
-                op.pair_mean(st, nb, phi, phi_ij, mean=mean[0] if mean else "defined")
+                mean = mean[0] if mean else "defined"
+                if op.interfacial_terms(st, nb, phi, c, coef, acc_coef, source, acc,
+                                        mean=mean):
+                    continue
+                # a mean that needs more than the two values: the operators one by one
+                self._pot_buf = op.pair_buffer(self._pot_buf, nb, rows=3)
+                phi_ij, w_src, w_acc = self._pot_buf[:, :npair]
+                op.pair_mean(st, nb, phi, phi_ij, mean=mean)
                 np.multiply(phi_ij, coef, out=w_src)
                 src = op.laplacian(st, nb, c, self._pot_src, coef=w_src, norm="pair")
                 source[:nf] += src
