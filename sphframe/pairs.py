@@ -210,9 +210,15 @@ def gradient(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out
     m = u.shape[1]
     weighted = weight.shape[0] > 0
     three = rz.ndim == 1
-    if m >= 3 and three:
-        # several components in 3D: one pass over the pairs (measured 1.5x faster for the
-        # six stress components; in 2D and for two components the loop below is as fast)
+    if m == 2 or m == 3:
+        # two or three components (a velocity; a pair of potentials): one pass, the sums
+        # in registers (laplace-3d 32^3, three weighted components: 40 -> 24 ms; two: 28 ->
+        # 21 ms; Laplace 200 x 200, two: 7.7 -> 5.5 ms)
+        _gradient_small(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out)
+        return
+    if m > 3 and three:
+        # more in 3D: one pass over the pairs, the sums in ``out`` (1.5x faster for the
+        # six stress components than one pass per component; in 2D as fast)
         _gradient_rows(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out)
         return
     for i in nb.prange(n):
@@ -245,6 +251,63 @@ def _correct(binv, i, c, gx, gy, gz, sign, three, out):
     else:
         out[i, c, 0] = sign * (binv[i, 0, 0] * gx + binv[i, 0, 1] * gy)
         out[i, c, 1] = sign * (binv[i, 1, 0] * gx + binv[i, 1, 1] * gy)
+
+
+@nb.njit(parallel=True, cache=True)
+def _gradient_small(offsets, j, rx, ry, rz, f, vol, binv, u, n_limit, weight, sign, out):
+    """:func:`gradient` of two or three components in one pass over each row's pairs, the
+    sums held in registers. Each component's terms are those of the one-component loop in
+    the same order, so the result is the same bit for bit."""
+    n = offsets.shape[0] - 1
+    m = u.shape[1]
+    weighted = weight.shape[0] > 0
+    three = rz.ndim == 1
+    for i in nb.prange(n):
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        bx = 0.0
+        by = 0.0
+        bz = 0.0
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        u0 = u[i, 0]
+        u1 = u[i, 1]
+        u2 = u[i, 2] if m == 3 else 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_limit:
+                continue
+            vj = vol[jj]
+            fk = f[k]
+            qa = vj * (u[jj, 0] - u0) * fk
+            qb = vj * (u[jj, 1] - u1) * fk
+            qc = vj * (u[jj, 2] - u2) * fk if m == 3 else 0.0
+            if weighted:
+                wk = weight[k]
+                qa *= wk
+                qb *= wk
+                qc *= wk
+            x = rx[k]
+            y = ry[k]
+            ax += qa * x
+            ay += qa * y
+            bx += qb * x
+            by += qb * y
+            if m == 3:
+                cx += qc * x
+                cy += qc * y
+            if three:
+                z = rz[k]
+                az += qa * z
+                bz += qb * z
+                if m == 3:
+                    cz += qc * z
+        _correct(binv, i, 0, ax, ay, az, sign, three, out)
+        _correct(binv, i, 1, bx, by, bz, sign, three, out)
+        if m == 3:
+            _correct(binv, i, 2, cx, cy, cz, sign, three, out)
 
 
 @nb.njit(parallel=True, cache=True)

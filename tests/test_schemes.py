@@ -262,3 +262,32 @@ def test_volume_relaxation_time_checked(kw, words):
               boundaries=[Periodic("x", "y")], **kw)
     for w in words:
         assert w in str(e.value)
+
+
+def test_volume_displacement_gives_the_pressure_gradient_from_the_same_pass():
+    """With ``pressure_gradient`` the volume relaxation's displacement and the pressure's
+    -grad p / rho come from one two-component gradient, bit for bit the two gradients;
+    where the relaxation's solve failed the displacement is zero, the failure counted,
+    and the pressure gradient still given."""
+    from sphframe import operators as op
+    from sphframe.poisson import SolveFailed
+
+    sim = Simulation(cases.get("laplace").scene(nx=20), threads=1)
+    sim.step()
+    sch, st = sim.scheme, sim.state
+    nb = sim.model.current_geometry()
+    rng = np.random.default_rng(8)
+    st.p[:] = rng.normal(size=st.n)
+    phi = rng.normal(size=st.n_fluid)
+    w = rng.uniform(0.5, 2.0, nb.n_pairs)
+    pg = np.full((st.n_fluid, st.dim), np.nan)
+    dr = sch.volume_displacement(nb, None, w, 0.1, solution=phi, pressure_gradient=pg)
+    assert np.array_equal(pg, op.gradient(st, nb, st.p, weights=w, sign=-1.0))
+    alone = op.gradient(st, nb, st["volume_potential"], weights=w, sign=-1.0)
+    assert np.array_equal(dr, alone) and np.any(dr != 0.0)
+    pg[:] = np.nan
+    skipped = sch.relaxation_skipped
+    dr = sch.volume_displacement(nb, None, w, 0.1, solution=SolveFailed("v", 5, 1.0, 1e-6),
+                                 pressure_gradient=pg)
+    assert np.all(dr == 0.0) and sch.relaxation_skipped == skipped + 1
+    assert np.array_equal(pg, op.gradient(st, nb, st.p, weights=w, sign=-1.0))

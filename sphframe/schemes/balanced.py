@@ -85,6 +85,9 @@ class BalancedScheme(Scheme):
         self._ap = np.zeros((nf, st.dim))
         self._acc_bal = np.zeros((nf, st.dim))
         self._dr_vol = np.zeros((nf, st.dim))
+        #: scratch of the two-component (pressure, volume potential) gradient
+        self._pair_fields = None
+        self._pair_grad = None
         self._volume_solution = None
         self._dist = np.full(nf, np.inf)
         self.ppe = AMGSolver("pressure", rtol=sc.meta.get("ppe_rtol", 1e-8))
@@ -135,9 +138,12 @@ class BalancedScheme(Scheme):
         abal = self._acc_bal
         drv = None
         if beta > 0.0:
-            drv = self.volume_displacement(nb, a, inv_acc, beta, self._volume_solution)
+            # with the pressure's gradient from the same pass (booked to this phase)
+            drv = self.volume_displacement(nb, a, inv_acc, beta, self._volume_solution,
+                                           pressure_gradient=self._ap)
         sw.lap("volume_relaxation")
-        op.gradient(st, nb, st.p, self._ap, weights=inv_acc, sign=-1.0)
+        if drv is None:
+            op.gradient(st, nb, st.p, self._ap, weights=inv_acc, sign=-1.0)
         v[:nf] += dt * (self._ap + abal)
         # final positions (eq. 23)
         st.x[:nf] = self._xold + 0.5 * dt * (self._vold + v[:nf]) + dr
@@ -240,14 +246,18 @@ class BalancedScheme(Scheme):
         psi = self.model.psi
         return beta * (self.model.psi0 - psi) / psi
 
-    def volume_displacement(self, nb, a, inv_rho, beta, solution=None):
+    def volume_displacement(self, nb, a, inv_rho, beta, solution=None,
+                            pressure_gradient=None):
         """Displacement relaxing the number density by ``beta`` of its error (at ``x*``).
 
         Solves ``L phi = beta (psi0 - psi) / psi`` with the pressure matrix ``a`` (and its
         AMG hierarchy) and returns ``-grad phi / rho`` in the projection's gradient form:
         the displacement a pressure ``phi / dt^2`` would cause, without the pressure and
         without the velocity. ``solution``: ``phi`` (or the solve's :class:`SolveFailed`)
-        when it was solved with the pressure already.
+        when it was solved with the pressure already. ``pressure_gradient``: an
+        (n_fluid, dim) array that also receives ``-grad p / rho`` of ``state.p`` with the
+        same weights, from the same pass over the pairs (a two-component gradient reads
+        each pair once; the same bits as two gradients).
 
         The relaxation is a correction, not part of the equations: where its solve does
         not converge (particles clustered where a bubble breaks up) the step goes on
@@ -269,6 +279,19 @@ class BalancedScheme(Scheme):
             log.info("step %d: volume relaxation skipped (%s)", st.step + 1, sol)
             self.relaxation_skipped += 1
             self._dr_vol[:] = 0.0
+            if pressure_gradient is not None:
+                op.gradient(st, nb, st.p, pressure_gradient, weights=inv_rho, sign=-1.0)
             return self._dr_vol
         phi[:nf] = sol
-        return op.gradient(st, nb, phi, self._dr_vol, weights=inv_rho, sign=-1.0)
+        if pressure_gradient is None:
+            return op.gradient(st, nb, phi, self._dr_vol, weights=inv_rho, sign=-1.0)
+        pair = self._pair_fields
+        if pair is None or pair.shape[0] != st.n:
+            pair = self._pair_fields = np.empty((st.n, 2))
+            self._pair_grad = np.empty((nf, 2, st.dim))
+        pair[:, 0] = st.p
+        pair[:, 1] = phi
+        g = op.gradient(st, nb, pair, self._pair_grad, weights=inv_rho, sign=-1.0)
+        pressure_gradient[:] = g[:, 0]
+        self._dr_vol[:] = g[:, 1]
+        return self._dr_vol
