@@ -98,7 +98,6 @@ class Viscosity(Plugin):
         self._varying = len({f.mu for f in scene.fluids}) > 1
         self._stability = float(getattr(scheme, "explicit_diffusion", 1.0))
         self._rate = np.zeros(nf)
-        self._mu_key = None
         #: the geometry ``_rate`` was computed on (None: none yet)
         self._rate_key = None
         self._w_mu = np.empty(0)
@@ -116,15 +115,12 @@ class Viscosity(Plugin):
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
         nf = state.n_fluid
-        self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
         mu = state["mu"]
-        mu_ij = op.pair_mean(state, nbrs, mu, self._mu_ij)
-        self._mu_key = _geometry_key(nbrs)
-        # the time-step limit's stiffness from the same pass (sph_dt_limit reads it while
-        # the lists are these)
-        own = op.laplacian(state, nbrs, state.v, self._acc, coef=mu_ij, bc=self._bc,
-                           divide=state.rho, rate=self._rate)
-        self._rate_key = self._mu_key
+        # mu_ij (harmonic) taken in the pass, and the time-step limit's stiffness from the
+        # same pass (sph_dt_limit reads it while the lists are these)
+        own = op.laplacian(state, nbrs, state.v, self._acc, values=mu, mean="harmonic",
+                           bc=self._bc, divide=state.rho, rate=self._rate)
+        self._rate_key = _geometry_key(nbrs)
         acc += own
         if self.full_stress and self._varying:
             # its own buffer too, added after the first part as it always was
@@ -164,17 +160,13 @@ class Viscosity(Plugin):
     def sph_dt_limit(self, state, nbrs):
         # at the positions the step is chosen at (the forces' own after a force
         # evaluation; after a restart, before one, the same positions' lists)
-        if self._mu_key != _geometry_key(nbrs):     # else the forces' own, same lists
+        key = _geometry_key(nbrs)
+        rate = self._rate
+        if self._rate_key != key:                   # else the forces' own, same lists
             self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
-            op.pair_mean(state, nbrs, state["mu"], self._mu_ij)
-            self._mu_key = _geometry_key(nbrs)
-        mu_ij = self._mu_ij
-        if self._rate_key == self._mu_key:
-            rate = self._rate
-        else:
-            rate = op.laplacian_rate(state, nbrs, self._rate, coef=mu_ij, bc=self._bc,
-                                     divide=state.rho)
-            self._rate_key = self._mu_key
+            mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_ij)
+            op.laplacian_rate(state, nbrs, rate, coef=mu_ij, bc=self._bc, divide=state.rho)
+            self._rate_key = key
         rmax = float(rate.max()) if state.n_fluid else 0.0
         if not rmax > 0.0:
             return None

@@ -155,7 +155,8 @@ def divergence(state, nbrs, u, out=None, *, over="all", work=None):
 
 
 def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", divide=None,
-              floor=0.5, consistent=False, work=None, row_coef=None, rate=None):
+              floor=0.5, consistent=False, work=None, row_coef=None, rate=None, values=None,
+              mean="harmonic"):
     """``div(c grad phi)`` at the fluid particles in pair form (see the module docstring).
 
     ``coef``: per-pair ``c_ij`` (:func:`pair_mean`; None: 1). ``bc``: the field's
@@ -178,7 +179,10 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     the gradient is one-sided and the removed part would be a spurious sink or source.
     ``rate``: an optional (n_fluid,) array that receives :func:`laplacian_rate` of the same
     arguments (for a velocity, from the same pass over the pairs: the viscous force and
-    its time-step limit read the pairs once).
+    its time-step limit read the pairs once). ``values``: instead of ``coef``, the
+    per-particle values (n,) whose :func:`pair_mean` ``mean`` (``"harmonic"``,
+    ``"arithmetic"`` or ``"defined"``) is ``c_ij``; for a velocity the mean is taken in the
+    pass and no pair array is written.
     ``phi`` (n,) gives ``(n_fluid,)``, ``phi`` (n, m) gives ``(n_fluid, m)``."""
     if norm not in NORMS:
         raise ValueError(f"laplacian: norm must be one of {list(NORMS)}, got {norm!r}")
@@ -187,6 +191,18 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     u = _components(phi)
     res = _rows(state, out, phi.shape[1:])
     kind, value, normal, offset = _bc_arrays(bc)
+    fused = not consistent and u.shape[1] in (2, 3)
+    vals, mode = NONE, 0
+    if values is not None:
+        if coef is not None:
+            raise ValueError("laplacian: give coef or values, not both")
+        if mean not in ("harmonic", "arithmetic", "defined"):
+            raise ValueError(f"laplacian: with values, mean must be 'harmonic', 'arithmetic' "
+                             f"or 'defined', got {mean!r}")
+        if fused:
+            vals, mode = np.asarray(values, dtype=float), MEANS[mean]
+        else:
+            coef = pair_mean(state, nbrs, values, mean=mean)
     div = NONE if divide is None else np.asarray(divide, dtype=float)
     grad = NONE_3D
     if consistent:
@@ -197,8 +213,9 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
                     state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
-                    rows, res.reshape(res.shape[0], u.shape[1]), NONE if rate is None else rate)
-    if rate is not None and not (grad.shape[0] == 0 and u.shape[1] in (2, 3)):
+                    rows, res.reshape(res.shape[0], u.shape[1]), NONE if rate is None else rate,
+                    vals, mode)
+    if rate is not None and not fused:
         laplacian_rate(state, nbrs, rate, coef=coef, bc=bc, norm=norm, divide=divide,
                        floor=floor)
     return res

@@ -360,7 +360,7 @@ def wall_distances(x, i, b, normal, offset, floor):
 
 @nb.njit(parallel=True, cache=True)
 def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
-              offset, floor, norm, tr_a, divide, grad, row_coef, out, rate):
+              offset, floor, norm, tr_a, divide, grad, row_coef, out, rate, values, mode):
     """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
     (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
     ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``2d / tr a_i`` (:data:`NORM_TRACE`) or
@@ -384,7 +384,10 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     by the distribution's first moment times the gradient; it is no longer exactly
     conservative. ``rate`` (n_query,; length 0: none): for a field of two or three
     components without ``grad``, also :func:`laplacian_rate` of the same arguments (one
-    pass; see :func:`_laplacian_rows`); not written otherwise. With ``row_coef``
+    pass; see :func:`_laplacian_rows`); not written otherwise. ``values`` (n,; length 0:
+    none), for a field of two or three components without ``grad`` only: ``c_ij`` is
+    :func:`pair_mean`'s ``mode`` (one of :data:`SIMPLE_MEANS`) of these per-particle
+    values, evaluated in the pass (``coef`` is then not read). With ``row_coef``
     (n,) given (length 0: none), a fluid pair's linear part is weighted by the row's own
     coefficient ``c_i`` instead of ``c_ij``: the correction then removes the
     distribution's first moment ``sum_j V_j F_ij r_ij`` only (zero on a regular lattice),
@@ -401,7 +404,7 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     three = rz.ndim == 1
     if not has_grad and (m == 2 or m == 3):
         _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                        offset, floor, norm, tr_a, divide, out, rate)
+                        offset, floor, norm, tr_a, divide, out, rate, values, mode)
         return
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
@@ -471,7 +474,7 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
 
 @nb.njit(parallel=True, cache=True)
 def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
-                    floor, norm, tr_a, divide, out, rate):
+                    floor, norm, tr_a, divide, out, rate, values, mode):
     """:func:`laplacian` of a field of two or three components (a velocity) without the
     linear correction, in one pass over each row's pairs: the pair data is read once,
     not once per component (the viscous force at laplace-3d 32^3: 49 -> 19 ms; at Laplace
@@ -480,10 +483,14 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
     :func:`laplacian` does (``V_j c_ij F_ij`` first, then times the difference), so the
     result is the same bit for bit. With ``rate`` (n_query,) given (length 0: none) it also
     receives :func:`laplacian_rate` of the same arguments, summed in the same pass and
-    order (the viscous time-step limit, read from the forces' own pass)."""
+    order (the viscous time-step limit, read from the forces' own pass). With ``values``
+    (n,) given (length 0: none) the pair coefficient is their ``mode`` mean, computed here
+    as :func:`pair_mean` computes it (a wall pair takes ``values[i]``), instead of read
+    from ``coef``: the viscosity's ``mu_ij`` is then never stored."""
     n = offsets.shape[0] - 1
     m = u.shape[1]
     has_rate = rate.shape[0] > 0
+    has_values = values.shape[0] > 0
     has_coef = coef.shape[0] > 0
     has_bc = kind.shape[0] > 0
     has_div = divide.shape[0] > 0
@@ -495,13 +502,17 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
         u0 = u[i, 0]
         u1 = u[i, 1]
         u2 = u[i, 2] if m == 3 else 0.0
+        vi = values[i] if has_values else 0.0
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         sr = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            ck = coef[k] if has_coef else 1.0
+            if has_values:
+                ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
+            else:
+                ck = coef[k] if has_coef else 1.0
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
                 sr -= q

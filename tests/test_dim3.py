@@ -191,6 +191,35 @@ def test_velocity_laplacian_in_one_pass_is_each_components_own(dim):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("mean", ["harmonic", "arithmetic", "defined"])
+def test_laplacian_with_the_mean_taken_in_the_pass_equals_the_pair_array(dim, mean):
+    """``values=`` (the pair coefficient as a mean of per-particle values, taken in the
+    pass) gives the Laplacian and the stiffness of ``coef=pair_mean(values)`` bit for bit,
+    for a velocity (one pass) and for a scalar (through the pair array); both at once
+    is refused."""
+    st, nb = box_model(dim, jitter=0.25, boundaries=_wall_kinds(dim, "no-slip"))
+    rng = np.random.default_rng(6)
+    mu = rng.uniform(0.5, 3.0, st.n)
+    mu[rng.random(st.n) < 0.2] = 0.0
+    bc = st.boundary("v")
+    mu_ij = op.pair_mean(st, nb, mu, mean=mean)
+    u = rng.normal(size=(st.n, dim))
+    r1 = np.empty(st.n_fluid)
+    r2 = np.empty(st.n_fluid)
+    a = op.laplacian(st, nb, u, values=mu, mean=mean, bc=bc, divide=mu[:st.n_fluid] + 1.0,
+                     rate=r1)
+    b = op.laplacian(st, nb, u, coef=mu_ij, bc=bc, divide=mu[:st.n_fluid] + 1.0, rate=r2)
+    assert np.array_equal(a, b) and np.array_equal(r1, r2)
+    phi = rng.normal(size=st.n)
+    assert np.array_equal(op.laplacian(st, nb, phi, values=mu, mean=mean),
+                          op.laplacian(st, nb, phi, coef=mu_ij))
+    with pytest.raises(ValueError, match="coef or values, not both"):
+        op.laplacian(st, nb, u, coef=mu_ij, values=mu)
+    with pytest.raises(ValueError, match="mean must be 'harmonic'"):
+        op.laplacian(st, nb, u, values=mu, mean="path")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_free_slip_walls_leave_a_tangential_shear_alone_and_resist_a_normal_one(dim):
     """Next to free-slip walls the viscous Laplacian of a uniform velocity along x is zero
     wherever x is tangential (the bottom and top walls), and a uniform velocity into the

@@ -131,7 +131,7 @@ def laplacian_eq9(nb, vol, tr_a, phi):
     pairs.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, vol, np.zeros((n, 2)),
                     pairs.NONE, phi.reshape(-1, 1), n, pairs.NONE_KIND, pairs.NONE_2D,
                     pairs.NONE_2D, pairs.NONE, 0.0, pairs.NORM_EQ9, tr_a, pairs.NONE,
-                    pairs.NONE_3D, pairs.NONE, out, pairs.NONE)
+                    pairs.NONE_3D, pairs.NONE, out, pairs.NONE, pairs.NONE, 0)
     return out[:, 0]
 
 
