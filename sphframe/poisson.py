@@ -85,8 +85,19 @@ def _fill(offsets, j, f, vol, x, cpair, n_fluid, kind, bvalue, normal, offset, f
         rhs[i] = acc
 
 
+def _buffer(work, name, size, dtype):
+    """``size`` entries of the buffer ``name`` in ``work`` (grown by a fifth when too
+    small), or a new array without ``work``."""
+    if work is None:
+        return np.empty(size, dtype=dtype)
+    buf = work.get(name)
+    if buf is None or buf.shape[0] < size:
+        buf = work[name] = np.empty(int(size * 1.2) + 16, dtype=dtype)
+    return buf[:size]
+
+
 def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair_coef=None,
-             bc=None, floor=0.0, x=None):
+             bc=None, floor=0.0, x=None, work=None):
     """Matrix ``A = -V L`` over fluid rows and the boundary contribution to the RHS.
 
     ``beta`` is the per-particle coefficient (harmonic mean between particles); or pass
@@ -104,6 +115,12 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
     pure-Neumann problem: row and column ``pin`` keep only their diagonal (``phi_pin =
     0``), which leaves the solution of a compatible right-hand side unchanged up to that
     constant while the matrix stays symmetric positive definite.
+
+    ``work``: a dict the caller keeps between calls; the matrix's arrays are then views of
+    buffers kept in it and reused (grown when too small), so that a step does not map and
+    fault in fresh pages for them: at 262k unknowns (131 entries a row in 3D, 412 MB)
+    that took 0.6 s a step on this machine, ten times the fill itself. The matrix of the
+    previous call with the same ``work`` is then overwritten: keep it only until the next.
     """
     if pair_coef is None:
         pair_coef = np.empty(nbrs.n_pairs)
@@ -120,14 +137,15 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
         if x is None:
             raise ValueError("assemble: a boundary condition needs the positions x")
         kind, bv, normal, offset = bc.kind, bc.value, bc.normal, bc.offset
-    counts = np.empty(n_fluid, dtype=np.int32)
+    counts = _buffer(work, "counts", n_fluid, np.int32)
     _row_counts(nbrs.offsets, nbrs.j, n_fluid, counts)
-    indptr = np.zeros(n_fluid + 1, dtype=np.int32)
+    indptr = _buffer(work, "indptr", n_fluid + 1, np.int32)
+    indptr[0] = 0
     np.cumsum(counts, out=indptr[1:])
     nnz = int(indptr[-1])
-    indices = np.empty(nnz, dtype=np.int32)
-    data = np.empty(nnz)
-    rhs = np.empty(n_fluid)
+    indices = _buffer(work, "indices", nnz, np.int32)
+    data = _buffer(work, "data", nnz, np.float64)
+    rhs = _buffer(work, "rhs", n_fluid, np.float64)
     _fill(nbrs.offsets, nbrs.j, nbrs.f, vol, x, pair_coef, n_fluid, kind, bv, normal,
           offset, float(floor), pin, indptr, indices, data, rhs)
     # rows hold the diagonal first, then the neighbours in list order: not sorted by

@@ -85,6 +85,8 @@ class BalancedScheme(Scheme):
         self._ap = np.zeros((nf, st.dim))
         self._acc_bal = np.zeros((nf, st.dim))
         self._dr_vol = np.zeros((nf, st.dim))
+        #: the pressure matrix's buffers (poisson.assemble's ``work``)
+        self._asm_work = {}
         #: scratch of the two-component (pressure, volume potential) gradient
         self._pair_fields = None
         self._pair_grad = None
@@ -167,7 +169,8 @@ class BalancedScheme(Scheme):
         nf = st.n_fluid
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
         inv_rho = self.inverse_density_pairs(nb)
-        a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
+        # into the scheme's buffers: the matrix lives until the next step's assembly
+        a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho, work=self._asm_work)
         inv_acc = self.acceleration_pairs(nb, inv_rho)
         src = self._div / tau
         abal = self._acc_bal
