@@ -364,6 +364,9 @@ class EllipticSolver:
         self.name = name
         self.floor = float(floor)
         self.amg = AMGSolver(name, rtol=rtol, maxiter=maxiter, hint=hint)
+        #: the matrix's buffers, reused from solve to solve (``poisson.assemble``'s work:
+        #: the matrix of :meth:`assemble` lives until its next call)
+        self._work = {}
 
     @property
     def stats(self) -> dict:
@@ -380,7 +383,7 @@ class EllipticSolver:
         pin = -1 if dirichlet else 0
         a, rhs = assemble(nbrs, state.vol, None, nf, pin=pin,
                           pair_coef=_pair_array(coef, nbrs, f"{self.name} solve"), bc=bc,
-                          floor=self.floor * state.dx, x=state.x)
+                          floor=self.floor * state.dx, x=state.x, work=self._work)
         if source is not None:
             rhs -= state.vol[:nf] * np.asarray(source)[:nf]
         return a, rhs, pin
