@@ -42,7 +42,7 @@ def lap(c, phi):
     nb = c.nbrs
     op.laplacian(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, c.vol, c.x, op.NONE,
                  phi.reshape(-1, 1), c.n, op.NONE_KIND, op.NONE_2D, op.NONE_2D, op.NONE, 0.0,
-                 op.NORM_EQ9, c.tr_a, op.NONE, op.NONE_3D, op.NONE, out)
+                 op.NORM_EQ9, c.tr_a, op.NONE, op.NONE_3D, op.NONE, out, op.NONE, op.NONE, 0)
     return out[:, 0]
 
 
