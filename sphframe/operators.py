@@ -76,12 +76,12 @@ def correction_tensors(offsets, j, rx, ry, f, vol, n_fluid, b_all, b_fluid, tr_a
                 True)
 
 
-def _rows(state, out, shape):
+def _rows(state, out, shape, name="out"):
     nf = state.n_fluid
     if out is None:
         return np.empty((nf, *shape))
     if out.shape[0] < nf or out.shape[1:] != tuple(shape):
-        raise ValueError(f"operators: out must have at least {nf} rows of shape {shape}, "
+        raise ValueError(f"operators: {name} must have at least {nf} rows of shape {shape}, "
                          f"got {out.shape}")
     return out[:nf]
 
@@ -107,6 +107,16 @@ def _pair_array(a, nbrs, who):
         raise ValueError(f"{who}: a per-pair array needs {nbrs.n_pairs} entries (one per "
                          f"neighbour pair), got shape {a.shape}")
     return a[: nbrs.n_pairs]
+
+
+def _particle_array(a, state, who, name):
+    """``a`` as a float (n,) array of per-particle values, or a ValueError naming
+    ``name`` and the length it needs."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 1 or a.shape[0] < state.n:
+        raise ValueError(f"{who}: {name} needs one value per particle ({state.n}, fluid and "
+                         f"boundary), got shape {a.shape}")
+    return a
 
 
 def pair_buffer(buf, nbrs, rows=None):
@@ -199,10 +209,13 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
         if mean not in ("harmonic", "arithmetic", "defined"):
             raise ValueError(f"laplacian: with values, mean must be 'harmonic', 'arithmetic' "
                              f"or 'defined', got {mean!r}")
+        values = _particle_array(values, state, "laplacian", "values")
         if fused:
-            vals, mode = np.asarray(values, dtype=float), MEANS[mean]
+            vals, mode = values, MEANS[mean]
         else:
             coef = pair_mean(state, nbrs, values, mean=mean)
+    if rate is not None:
+        rate = _rows(state, rate, (), "rate")
     div = NONE if divide is None else np.asarray(divide, dtype=float)
     grad = NONE_3D
     if consistent:
@@ -305,12 +318,13 @@ def interfacial_terms(state, nbrs, phi, c, coef, acc_coef, source, acc, *,
     if mean == "laminate" or mode not in pairs.SIMPLE_MEANS:
         return False
     binv = _quantity(state, "correction_fluid", "interfacial_terms")
-    npair = nbrs.n_pairs
-    own = NONE if acc_coef is coef else acc_coef[:npair]
+    who = "interfacial_terms"
+    own = NONE if acc_coef is coef else _pair_array(acc_coef, nbrs, who)
     pairs.interfacial_terms(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f,
-                            state.vol, binv, np.asarray(phi, dtype=float),
-                            np.asarray(c, dtype=float), state.n_fluid, mode, coef[:npair],
-                            own, source, acc)
+                            state.vol, binv, _particle_array(phi, state, who, "phi"),
+                            _particle_array(c, state, who, "c"), state.n_fluid, mode,
+                            _pair_array(coef, nbrs, who), own, _rows(state, source, (), "source"),
+                            _rows(state, acc, (state.dim,), "acc"))
     return True
 
 

@@ -90,6 +90,9 @@ def _buffer(work, name, size, dtype):
     small), or a new array without ``work``."""
     if work is None:
         return np.empty(size, dtype=dtype)
+    if not isinstance(work, dict):
+        raise TypeError(f"assemble: work must be a dict the caller keeps between calls (or "
+                        f"None), got {type(work).__name__}")
     buf = work.get(name)
     if buf is None or buf.shape[0] < size:
         buf = work[name] = np.empty(int(size * 1.2) + 16, dtype=dtype)

@@ -219,6 +219,33 @@ def test_laplacian_with_the_mean_taken_in_the_pass_equals_the_pair_array(dim, me
         op.laplacian(st, nb, u, values=mu, mean="path")
 
 
+def test_the_one_pass_arguments_are_checked_naming_them():
+    """A wrong-sized ``rate``, ``values``, interfacial array or assembly ``work`` is
+    refused with its name and the size it needs, before any kernel writes past an end."""
+    from sphframe.poisson import assemble
+
+    st, nb = box_model(2)
+    nf = st.n_fluid
+    u = np.zeros((st.n, 2))
+    with pytest.raises(ValueError, match=f"rate must have at least {nf} rows"):
+        op.laplacian(st, nb, u, rate=np.empty(nf - 1))
+    with pytest.raises(ValueError, match=f"values needs one value per particle \\({st.n}"):
+        op.laplacian(st, nb, u, values=np.ones(nf))
+    ones_p = np.ones(nb.n_pairs)
+    phi = np.ones(st.n)
+    with pytest.raises(ValueError, match="phi needs one value per particle"):
+        op.interfacial_terms(st, nb, phi[:5], phi, ones_p, ones_p, np.zeros(nf),
+                             np.zeros((nf, 2)))
+    with pytest.raises(ValueError, match="per-pair array needs"):
+        op.interfacial_terms(st, nb, phi, phi, ones_p[:3], ones_p, np.zeros(nf),
+                             np.zeros((nf, 2)))
+    with pytest.raises(ValueError, match="acc must have at least"):
+        op.interfacial_terms(st, nb, phi, phi, ones_p, ones_p, np.zeros(nf),
+                             np.zeros((nf, 3)))
+    with pytest.raises(TypeError, match="work must be a dict"):
+        assemble(nb, st.vol, None, nf, pair_coef=ones_p, work=[])
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_free_slip_walls_leave_a_tangential_shear_alone_and_resist_a_normal_one(dim):
     """Next to free-slip walls the viscous Laplacian of a uniform velocity along x is zero
