@@ -242,6 +242,12 @@ def csf_acceleration(gamma, kappa, grad, rho_ref, n_query, acc):
             acc[i, k] += s * grad[i, k]
 
 
+def _trapezoids(f, x):
+    """The trapezoid rule's area of each interval of ``x`` under ``f`` (along ``f``'s last
+    axis; written out because ``np.trapezoid`` needs numpy 2)."""
+    return 0.5 * (f[..., 1:] + f[..., :-1]) * np.diff(x)
+
+
 @functools.lru_cache(maxsize=8)
 def planar_depth_table(dim, n=2001):
     """The depth below a planar interface, in units of ``h``, as a function of the
@@ -259,13 +265,13 @@ def planar_depth_table(dim, n=2001):
         y = np.linspace(0.0, SUPPORT, 4001)
         r = np.sqrt(x[:, None] ** 2 + y[None, :] ** 2)
         w = kernel_values(r.ravel(), 1.0, 2)[0].reshape(r.shape)
-        w1 = 2.0 * (0.5 * (w[:, 1:] + w[:, :-1]) * np.diff(y)).sum(axis=1)   # trapezoid rule
+        w1 = 2.0 * _trapezoids(w, y).sum(axis=1)
     else:                                              # W1(x) = 2 pi int_|x|^2 W(r) r dr
         r = np.linspace(0.0, SUPPORT, 4001)
         wr = kernel_values(r, 1.0, 3)[0] * r
-        cum = np.concatenate(([0.0], np.cumsum(0.5 * (wr[1:] + wr[:-1]) * np.diff(r))))
+        cum = np.concatenate(([0.0], np.cumsum(_trapezoids(wr, r))))
         w1 = 2.0 * np.pi * (cum[-1] - np.interp(x, r, cum))
-    prof = np.concatenate(([0.0], np.cumsum(0.5 * (w1[1:] + w1[:-1]) * np.diff(x))))
+    prof = np.concatenate(([0.0], np.cumsum(_trapezoids(w1, x))))
     prof *= 0.5 / prof[-1]                             # C - 1/2, exactly 1/2 at the support
     table = np.interp(np.linspace(0.0, 0.5, n), prof, x)
     table.setflags(write=False)
