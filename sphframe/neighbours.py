@@ -164,21 +164,73 @@ def _gap2(p, c, nc, lo, width, shift, periodic):
     return g * g
 
 
+@nb.njit(cache=True)
+def _sorted_coords(x, order, out):
+    """``out[k, s] = x[order[s], k]``: the positions axis by axis in cell order, so that
+    the search reads each run of cells as contiguous memory."""
+    for s in range(order.shape[0]):
+        j = order[s]
+        for k in range(x.shape[1]):
+            out[k, s] = x[j, k]
+
+
+@nb.njit(cache=True, inline="always")
+def _scan(xc, order, s, s1, xi, yi, zi, ex, sy, sz, three, r2max, nbr, base, cap, i, n,
+          buf):
+    """Append to row ``i`` (``n`` entries so far, from slot ``base``) every particle
+    ``order[s:s1]`` within ``sqrt(r2max)``, seen through the image shifts ``ex, sy, sz``;
+    returns the new count. Blocks of ``len(buf)``: the squared distances of a block in
+    one loop over contiguous coordinates (``xc``, cell order), then the indices in a
+    second: every one goes into the next slot, which advances only if it is kept (the
+    test's outcome is random, so no branch on it). A block that could reach the row's
+    last slot takes the guarded path, where that slot is scratch and the count goes on."""
+    nb_ = buf.shape[0]
+    while s < s1:
+        m = min(s1 - s, nb_)
+        for q in range(m):
+            rx = xi - (xc[0, s + q] + ex)
+            ry = yi - (xc[1, s + q] + sy)
+            r2 = rx * rx + ry * ry
+            if three:
+                rz = zi - (xc[2, s + q] + sz)
+                r2 += rz * rz
+            buf[q] = r2
+        if n + m < cap:
+            slot = np.uint64(base + n)
+            for q in range(m):
+                j = order[s + q]
+                nbr[slot] = j
+                slot += np.uint64((buf[q] < r2max) & (j != i))
+            n = np.int64(slot) - base
+        else:
+            last = cap - 1
+            for q in range(m):
+                j = order[s + q]
+                nbr[base + min(n, last)] = j
+                n += (buf[q] < r2max) & (j != i)
+        s += m
+    return n
+
+
 @nb.njit(parallel=True, cache=True)
-def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap, nbr,
-                count, zmark, sub=1):
+def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap,
+                nbr, count, zmark, sub, chunk_start):
     """Indices within ``sqrt(r2max)`` of each query particle, ``cap`` slots per row;
     ``count`` holds each row's true length, and a row of ``cap`` or more has overflowed
     (its last slot is scratch), so the caller regrows and repeats the search.
 
     The cells are scanned in a fixed order (layers, rows of cells, then particles in cell
     order; one layer in 2D); a neighbour cell reached across a periodic side carries the
-    image shift of its particles, so the distance test needs no rounding. ``zmark``: a 1D
-    array in 3D, :data:`NO_Z` in 2D (numba compiles the 2D search without z code).
-    ``sub``: cells per search radius (the scan covers ``sub`` cells each way). A cell
-    whose slab lies farther from the particle than the radius is skipped before its
-    particles are read (:func:`_gap2`; in 3D a third to a half of the ``5^3`` cells): the
-    candidates and their order are those of the full scan.
+    image shift of its particles, so the distance test needs no rounding. ``xc``: the
+    positions in cell order (:func:`_sorted_coords`). ``zmark``: a 1D array in 3D,
+    :data:`NO_Z` in 2D (numba compiles the 2D search without z code). ``sub``: cells per
+    search radius (the scan covers ``sub`` cells each way). A layer or row of cells whose
+    slab lies farther from the particle than the radius is skipped (:func:`_gap2`), and
+    within a row only the cells that the radius reaches in x are read: the kept cells of
+    a row seen through one image are one contiguous range of ``order``. Skipping cells
+    that hold no candidate changes nothing, so the candidates and their order are those
+    of the full scan. ``chunk_start``: contiguous blocks of rows, one per thread (each
+    with its own scratch for :func:`_scan`).
     """
     three = zmark.ndim == 1
     per_x = period[0] > 0.0
@@ -186,78 +238,66 @@ def _candidates(x, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
     per_z = three and period[2] > 0.0
     z0 = -sub if three else 0
     z1 = sub + 1 if three else 1
-    wx = 1.0 / inv[0]
     wy = 1.0 / inv[1]
     wz = 1.0 / inv[2] if three else 0.0
-    last = cap - 1
-    for i in nb.prange(n_query):
-        xi = x[i, 0]
-        yi = x[i, 1]
-        zi = x[i, 2] if three else 0.0
-        cx = min(max(int(math.floor((xi - lo[0]) * inv[0])), 0), ncx - 1)
-        cy = min(max(int(math.floor((yi - lo[1]) * inv[1])), 0), ncy - 1)
-        cz = min(max(int(math.floor((zi - lo[2]) * inv[2])), 0), ncz - 1) if three else 0
-        base = i * cap
-        iu = np.uint64(i)
-        n = 0
-        for dz in range(z0, z1):
-            nz, sz, ok = _neighbour_cell(cz + dz, ncz, per_z, period[2] if three else 0.0)
-            if not ok:
-                continue
-            gz = _gap2(zi, nz, ncz, lo[2], wz, sz, per_z) if three else 0.0
-            if gz >= r2max:
-                continue
-            for dy in range(-sub, sub + 1):
-                ny, sy, ok = _neighbour_cell(cy + dy, ncy, per_y, period[1])
+    # the x range of a row is widened past the rounding of a cell index (a cell more is
+    # harmless: its particles fail the distance test)
+    margin = 2e-6 / inv[0]
+    px = period[0]
+    for c in nb.prange(chunk_start.shape[0] - 1):
+        buf = np.empty(64)
+        for i in range(chunk_start[c], chunk_start[c + 1]):
+            xi = x[i, 0]
+            yi = x[i, 1]
+            zi = x[i, 2] if three else 0.0
+            cx = min(max(int(math.floor((xi - lo[0]) * inv[0])), 0), ncx - 1)
+            cy = min(max(int(math.floor((yi - lo[1]) * inv[1])), 0), ncy - 1)
+            cz = min(max(int(math.floor((zi - lo[2]) * inv[2])), 0), ncz - 1) if three else 0
+            base = i * cap
+            n = 0
+            for dz in range(z0, z1):
+                nz, sz, ok = _neighbour_cell(cz + dz, ncz, per_z, period[2] if three else 0.0)
                 if not ok:
                     continue
-                gyz = gz + _gap2(yi, ny, ncy, lo[1], wy, sy, per_y)
-                if gyz >= r2max:
+                gz = _gap2(zi, nz, ncz, lo[2], wz, sz, per_z) if three else 0.0
+                if gz >= r2max:
                     continue
-                row = (nz * ncy + ny) * ncx
-                # the cells of a row kept by the gap test, run by run: consecutive cells
-                # seen through the same image are one range of ``order``, read in one loop
-                # (the same particles in the same order as cell by cell)
-                run0 = -1
-                run1 = -1
-                run_sx = 0.0
-                for dxc in range(-sub, sub + 2):
-                    nx_ = -1
-                    sx = 0.0
-                    if dxc <= sub:
-                        nx_, sx, ok = _neighbour_cell(cx + dxc, ncx, per_x, period[0])
-                        if not ok or gyz + _gap2(xi, nx_, ncx, lo[0], wx, sx, per_x) >= r2max:
-                            nx_ = -1
-                    if nx_ >= 0 and run0 >= 0 and nx_ == run1 + 1 and sx == run_sx:
-                        run1 = nx_
+                for dy in range(-sub, sub + 1):
+                    ny, sy, ok = _neighbour_cell(cy + dy, ncy, per_y, period[1])
+                    if not ok:
                         continue
-                    if run0 < 0:
-                        if nx_ >= 0:
-                            run0 = nx_
-                            run1 = nx_
-                            run_sx = sx
+                    gyz = gz + _gap2(yi, ny, ncy, lo[1], wy, sy, per_y)
+                    if gyz >= r2max:
                         continue
-                    # flush the run [run0, run1]; the current cell starts the next one
-                    s = np.uint64(start[row + run0])
-                    s1 = np.uint64(start[row + run1 + 1])
-                    ex = run_sx
-                    run0 = nx_
-                    run1 = nx_
-                    run_sx = sx
-                    while s < s1:
-                        j = np.uint64(order[s])
-                        s += np.uint64(1)
-                        rx = xi - (x[j, 0] + ex)
-                        ry = yi - (x[j, 1] + sy)
-                        r2 = rx * rx + ry * ry
-                        if three:
-                            rz = zi - (x[j, 2] + sz)
-                            r2 += rz * rz
-                        # branchless: every particle goes into the next slot, which
-                        # advances only if it is kept (the test's outcome is random)
-                        nbr[base + min(n, last)] = j
-                        n += (r2 < r2max) & (j != iu)
-        count[i] = n
+                    row = (nz * ncy + ny) * ncx
+                    # the cells the radius reaches, as unwrapped indices within the scan
+                    ext = math.sqrt(r2max - gyz) + margin
+                    a = max(int(math.floor((xi - ext - lo[0]) * inv[0])), cx - sub)
+                    b = min(int(math.floor((xi + ext - lo[0]) * inv[0])), cx + sub)
+                    if per_x:
+                        if a < 0:               # past the low side: the images at -period
+                            n = _scan(xc, order, start[row + a + ncx],
+                                      start[row + min(b, -1) + ncx + 1], xi, yi, zi, -px,
+                                      sy, sz, three, r2max, nbr, base, cap, i, n, buf)
+                        c0 = max(a, 0)
+                        c1 = min(b, ncx - 1)
+                        if c0 <= c1:
+                            n = _scan(xc, order, start[row + c0], start[row + c1 + 1], xi,
+                                      yi, zi, 0.0, sy, sz, three, r2max, nbr, base, cap, i,
+                                      n, buf)
+                        if b >= ncx:            # past the high side: the images at +period
+                            n = _scan(xc, order, start[row + max(a, ncx) - ncx],
+                                      start[row + b - ncx + 1], xi, yi, zi, px, sy, sz,
+                                      three, r2max, nbr, base, cap, i, n, buf)
+                    else:
+                        # on an open axis the end cells also hold what lies past the box
+                        c0 = min(max(a, 0), ncx - 1)
+                        c1 = max(min(b, ncx - 1), 0)
+                        if c0 <= c1:
+                            n = _scan(xc, order, start[row + c0], start[row + c1 + 1], xi,
+                                      yi, zi, 0.0, sy, sz, three, r2max, nbr, base, cap, i,
+                                      n, buf)
+            count[i] = n
 
 
 @nb.njit(parallel=True, cache=True)
@@ -521,6 +561,7 @@ class Neighbours:
         self._xref = None
         self._pair_size = 0
         self._chunk_key = None
+        self._xc = np.empty((0, 0))
 
     def cell_ids(self, x: np.ndarray) -> np.ndarray:
         out = np.empty(x.shape[0], dtype=np.int64)
@@ -555,12 +596,16 @@ class Neighbours:
         start = np.empty(ncells + 1, dtype=np.int64)
         order = np.empty(x.shape[0], dtype=np.int64)
         _counting_sort(cell, ncells, start, order)
+        if self._xc.shape != (self.dim, x.shape[0]):
+            self._xc = np.empty((self.dim, x.shape[0]))
+        xc = self._xc
+        _sorted_coords(x, order, xc)
         while True:
             self._ensure(n_query)
             r2max = (self._support + self.skin_now) ** 2
-            _candidates(x, n_query, start, order, self.space.lo, self.inv, self.ncx, self.ncy,
-                        self.ncz, self.space.period, r2max, self.cap, self._nbr,
-                        self.count, self._zmark, self.sub)
+            _candidates(x, xc, n_query, start, order, self.space.lo, self.inv, self.ncx,
+                        self.ncy, self.ncz, self.space.period, r2max, self.cap, self._nbr,
+                        self.count, self._zmark, self.sub, self._row_chunks(n_query))
             mx = int(self.count.max()) if n_query else 0
             if mx < self.cap:
                 break
@@ -589,14 +634,21 @@ class Neighbours:
         self.n_query = n_query
         self.n_builds += 1
 
-    def _refine(self, x: np.ndarray) -> None:
-        nq = self.n_query
+    def _row_chunks(self, nq: int) -> np.ndarray:
+        """Contiguous blocks of the ``nq`` rows, one per thread (``chunks`` if set), for
+        the search and the refresh; the split changes with the rows or the threads."""
         nchunks = max(1, min(self.chunks or nb.get_num_threads(), nq // 256))
-        if self._chunk_key != (nq, nchunks):        # the split changes with n or threads
+        if self._chunk_key != (nq, nchunks):
             self._chunk_key = (nq, nchunks)
             self._chunk_start = np.linspace(0, nq, nchunks + 1).astype(np.int64)
             self._counts = np.empty(nchunks, dtype=np.int64)
-        chunk_start, counts = self._chunk_start, self._counts
+        return self._chunk_start
+
+    def _refine(self, x: np.ndarray) -> None:
+        nq = self.n_query
+        chunk_start = self._row_chunks(nq)
+        nchunks = chunk_start.shape[0] - 1
+        counts = self._counts
         off = self.offsets
         _refine(x, self.cand_offsets, self.cand_j, chunk_start, self.space.period, self.h,
                 self.kernel_a, off, self._j, self._rx, self._ry, self._rz, self._w, self._f,

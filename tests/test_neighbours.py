@@ -364,6 +364,43 @@ def test_3d_candidates_are_every_particle_within_the_search_radius(period):
         np.testing.assert_array_equal(got, np.nonzero(r2[i] < radius2)[0])
 
 
+
+@pytest.mark.parametrize("dim,period", [(2, (1.0, 0.0)), (3, (1.0, 0.0, 0.8)),
+                                        (3, (0.0, 0.9, 0.0))])
+def test_candidates_come_in_the_scan_order(dim, period):
+    """The search reads only the cells the radius reaches, in runs of contiguous memory;
+    the candidates must still come in the order of the full cell-by-cell scan (layer,
+    row, cell in x, then cell order), because the pair sums, and so a run's last bits,
+    follow it."""
+    ext = np.array([1.0, 0.9, 0.8][:dim])
+    rng = np.random.default_rng(21)
+    n = 700 if dim == 2 else 1500
+    x = rng.uniform(0.0, 1.0, (n, dim)) * ext
+    per = np.array(period)
+    h, skin = 0.05, 0.025
+    nb = Neighbours(Space(lo=np.zeros(dim), hi=ext, period=per), h, skin=skin).build(x, n)
+    nc = [nb.ncx, nb.ncy, nb.ncz][:dim]
+    flat = nb.cell_ids(x)
+    cells = np.stack([flat % nb.ncx, (flat // nb.ncx) % nb.ncy, flat // (nb.ncx * nb.ncy)],
+                     axis=1)[:, :dim]
+    rank = np.empty(n, dtype=np.int64)
+    rank[nb.sort_order(x)] = np.arange(n)
+    checked = 0
+    for i in range(n):
+        got = nb.cand_j[nb.cand_offsets[i]:nb.cand_offsets[i + 1]].astype(np.int64)
+        # each candidate's cell offset from i's, unwrapped on periodic axes (one image
+        # reaches it: an axis holds at least 2 sub + 2 cells)
+        off = cells[got] - cells[i]
+        for k in range(dim):
+            if per[k] > 0:
+                off[:, k] -= nc[k] * np.round(off[:, k] / nc[k]).astype(np.int64)
+        assert np.all(np.abs(off) <= nb.sub)
+        keys = [off[:, 2]] if dim == 3 else []
+        order = np.lexsort((rank[got], off[:, 0], off[:, 1], *keys))
+        np.testing.assert_array_equal(order, np.arange(got.size))
+        checked += got.size
+    assert checked > n * 10
+
 def _pair_set_nd(x, n_query, h, period):
     """``{(i, j)}`` within 2h (minimum image), any dimension, O(N^2)."""
     d = x[:n_query, None, :] - x[None, :, :]
