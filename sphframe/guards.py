@@ -81,13 +81,13 @@ def check_state(sim) -> None:
              f"position or pressure", int(np.argmax(bad)))
     lo, hi = sc.domain.lo, sc.domain.hi
     tol = 0.5 * st.dx
-    for k in range(2):
+    for k in range(st.dim):
         if sim.space.period[k] > 0:
             continue
         out = (x[:, k] < lo[k] - tol) | (x[:, k] > hi[k] + tol)
         if out.any():
             fail("particle left the domain", f"{int(out.sum())} particle(s) crossed a wall on the "
-                 f"{'xy'[k]}-axis", int(np.argmax(out)))
+                 f"{'xyz'[k]}-axis", int(np.argmax(out)))
     if st.dt < sim.dt_floor:
         fail("time step collapsed", f"dt = {st.dt:.3e} s is below the floor {sim.dt_floor:.3e} s")
     if sc.max_kinetic_energy is not None:
@@ -95,5 +95,6 @@ def check_state(sim) -> None:
         ke = 0.5 * float((mass * (v * v).sum(axis=1)).sum())
         if ke > sc.max_kinetic_energy:
             idx = int(np.argmax((v * v).sum(axis=1)))
-            fail("kinetic energy bound", f"kinetic energy {ke:.4g} J/m exceeds the scene's "
+            unit = "J/m" if st.dim == 2 else "J"
+            fail("kinetic energy bound", f"kinetic energy {ke:.4g} {unit} exceeds the scene's "
                  f"max_kinetic_energy {sc.max_kinetic_energy:.4g}", idx)

@@ -288,6 +288,8 @@ class Runner:
             t0 = time.perf_counter()
             if not append:
                 writer.write(sim.diagnostics())
+            # the step of the last record (a restart's is in the file already)
+            written = st.step
             self.resumed_from = None
             timers["output"] += time.perf_counter() - t0
             for next_out in schedule:
@@ -296,8 +298,10 @@ class Runner:
                         self.step(next_out)
                     except SimulationDiverged as exc:
                         log.info("run stopped: %s", exc)      # the exception carries it
-                        # the state is the last good step: keep it in full, then stop
-                        writer.write(sim.diagnostics())
+                        # the state is the last good step: keep it in full (unless
+                        # it was just recorded: the times must stay increasing), then stop
+                        if st.step != written:
+                            writer.write(sim.diagnostics())
                         writer.set_attr("stopped", str(exc))
                         raise exc.with_history(out) from None
                     steps += 1
@@ -308,6 +312,7 @@ class Runner:
                         break
                 t0 = time.perf_counter()
                 writer.write(sim.diagnostics())
+                written = st.step
                 timers["output"] += time.perf_counter() - t0
                 if max_steps is not None and steps >= max_steps:
                     break

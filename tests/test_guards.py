@@ -124,3 +124,44 @@ def test_a_fixed_step_with_no_stability_limit_at_all_runs():
     sim = Simulation(sc)
     sim.step()
     assert sim.state.dt == pytest.approx(0.01)
+
+
+def _pushed(dim, axis, when):
+    """A tiny box of water whose plugin moves five particles 1.5 box lengths along
+    ``axis`` (or makes their acceleration NaN, ``axis=None``) in the step ``when``."""
+    from sphframe import Plugin, hookimpl
+
+    class Push(Plugin):
+        name = "push"
+        dimensions = (2, 3)
+
+        @hookimpl
+        def sph_forces(self, state, acc):
+            if state.step == when:
+                if axis is None:
+                    acc[:5] = np.nan
+                else:
+                    state.x[:5, axis] += 1.5
+
+    box = Box(1.0, 1.0, 1.0) if dim == 3 else Box(1.0, 1.0)
+    return Scene(domain=box, dx=0.125 if dim == 3 else 0.1,
+                 fluids=[Fluid("w", rho=1000.0, mu=1.0)], physics=["viscosity", Push()],
+                 boundaries=[Walls()], dt_fixed=0.01)
+
+
+@pytest.mark.parametrize("dim,axis", [(2, 1), (3, 2)])
+def test_a_particle_through_any_wall_stops_the_run(dim, axis):
+    with pytest.raises(SimulationDiverged, match=f"crossed a wall on the {'xyz'[axis]}-axis"):
+        Simulation(_pushed(dim, axis, 1), threads=1).run(0.05)
+
+
+def test_a_stop_right_after_a_record_keeps_the_times_increasing(tmp_path):
+    # records every step; the step after the third record fails: the last good state is
+    # that record, which must not be written twice
+    out = tmp_path / "nan.nc"
+    with pytest.raises(SimulationDiverged, match="non-finite"):
+        Simulation(_pushed(2, None, 3), threads=1).run(0.1, output_every=0.01, out=out)
+    ds = xr.open_dataset(out)
+    assert ds.sizes["time"] == 4 and np.all(np.diff(ds.time.values) > 0)
+    assert list(ds.step.values) == [0, 1, 2, 3]
+    ds.close()
