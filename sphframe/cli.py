@@ -6,7 +6,9 @@ Exit status: 0 done; 1 a validation with a reference missed its tolerance (a rep
 input (unknown case or parameter, value out of range, unreadable or unwritable file),
 reported in one line; 3 a run guard stopped the simulation (the line gives the diagnosis
 and the history file; for ``watch``: the watched run was stopped, interrupted or killed);
-130 interrupted.
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM, what a batch scheduler sends at its
+time limit). An interrupted or terminated run keeps its records, consolidated into one
+file marked ``interrupted``, and can be restarted.
 """
 
 from __future__ import annotations
@@ -387,9 +389,31 @@ def build_parser():
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the run is, so that it unwinds as Ctrl-C does: the history
+    is consolidated and marked ``interrupted``."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv=None) -> int:
+    import signal
+    import threading
+
     from .guards import SimulationDiverged
 
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    try:
+        return _main(argv, SimulationDiverged)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv, SimulationDiverged) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
@@ -409,6 +433,9 @@ def main(argv=None) -> int:
     except (ValueError, OSError, ImportError) as exc:
         print(f"sphframe: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("sphframe: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("sphframe: interrupted", file=sys.stderr)
         return 130

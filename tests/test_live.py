@@ -297,3 +297,27 @@ def test_open_history_load_while_the_run_ends_between_joining_and_reading(tmp_pa
     assert ds.sizes["time"] == 3 and ds.attrs["run_status"] == "finished"
     assert np.isfinite(ds.position.values).all()
     assert len(calls) == 2                 # the first read was retried
+
+
+def test_sigterm_keeps_the_records_and_the_run_restarts(tmp_path):
+    """A batch scheduler ends a job with SIGTERM: the run unwinds as from Ctrl-C (status
+    143), its history is one consolidated file marked interrupted, and it restarts."""
+    path = tmp_path / "c.nc"
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    proc = subprocess.Popen([sys.executable, "-m", "sphframe", "run", "couette", "--nx", "10",
+                             "--t-end", "1000", "--out", str(path), "--quiet",
+                             "--threads", "1"], env=env, stderr=subprocess.PIPE)
+    try:
+        wait_for(lambda: path.exists() and record_count(path) >= 3, proc)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=60) == 143
+    finally:
+        proc.kill()
+    assert "terminated" in proc.stderr.read().decode()
+    assert not os.path.exists(records_dir(path))           # consolidated
+    ds = open_history(path, load=True)
+    n = ds.sizes["time"]
+    assert n >= 3 and ds.attrs["run_status"] == "interrupted"
+    assert main(["run", "couette", "--nx", "10", "--restart", str(path), "--quiet",
+                 "--threads", "1", "--t-end", str(float(ds.time[-1]) + 0.1)]) == 0
+    assert open_history(path).sizes["time"] > n
