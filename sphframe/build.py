@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -26,7 +27,15 @@ from .hookspecs import hookimpl
 from .kernel import SUPPORT, kernel_values, w0
 from .neighbours import Neighbours, Space
 from .pairs import NONE, correction, number_density
-from .state import CORE_FIELDS, QUANTITIES, WALL_FIELDS, ParticleState
+from .state import (
+    CORE_FIELDS,
+    QUANTITIES,
+    RECORD_NAMES,
+    VARIABLE_NAME,
+    WALL_FIELDS,
+    FieldSpec,
+    ParticleState,
+)
 
 log = logging.getLogger("sphframe")
 
@@ -275,6 +284,26 @@ def _conditions(scene, st, own_side):
         arr[dirichlet] = bc.value[dirichlet]
 
 
+def _check_saved_names(st) -> None:
+    """Every saved field's history name is a netCDF variable name of its own (not the
+    history's own variables', not another field's)."""
+    seen = {}
+    for name, spec in st.specs.items():
+        if not spec.saved:
+            continue
+        key = spec.stored_as
+        who = spec.owner or "?"
+        if not VARIABLE_NAME.fullmatch(key):
+            raise ValueError(f"field '{name}' (declared by {who}) is saved as {key!r}; a "
+                             f"history name is a letter followed by letters, digits or '_'")
+        if key in RECORD_NAMES or key in seen:
+            by = f"field '{seen[key][0]}' (declared by {seen[key][1]})" if key in seen \
+                else "the history itself"
+            raise ValueError(f"field '{name}' (declared by {who}) is saved as {key!r}, a name "
+                             f"{by} already uses; give it another name or history_name")
+        seen[key] = (name, who)
+
+
 def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_every=20,
           neighbour_skin=0.5, neighbour_trigger="max", scheme=None) -> Model:
     """Build the :class:`Model` of ``scene``.
@@ -312,9 +341,13 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     if xb.shape[0]:
         for spec in WALL_FIELDS:
             st.allocate(spec)
-    for specs in hook.sph_declare_fields(scene=scene):
+    for who, specs in registry.call_each(pm, "sph_declare_fields", scene=scene):
         for spec in specs or ():
-            st.allocate(spec)
+            if not isinstance(spec, FieldSpec):
+                raise ValueError(f"sph_declare_fields: plugin '{who}' returns {spec!r}; it "
+                                 f"must return a list of sphframe.FieldSpec")
+            st.allocate(replace(spec, owner=spec.owner or who))
+    _check_saved_names(st)
     wanted = _check_requires(scene, st, scheme)
     nf = st.n_fluid
     st.ids = np.arange(nf)

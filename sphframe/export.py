@@ -63,7 +63,7 @@ def xdmf_from_parts(parts, n, fields, out) -> str:
                          f'Format="HDF">{escape(ref)}:/phase</DataItem></Attribute>')
             for v, comps in fields.items():
                 for c in [None] if comps == 1 else range(comps):
-                    name = v if c is None else f"{v}_{'xyz'[c]}"
+                    name = v if c is None else f"{v}_{'xyz'[c] if c < 3 else c}"
                     lines.append(f"<Attribute Name={quoteattr(name)} AttributeType=\"Scalar\" "
                                  f'Center="Node">' + _slab(ref, v, nt, n, comps, k, c)
                                  + "</Attribute>")

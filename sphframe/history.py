@@ -188,13 +188,31 @@ def _define_records(ds, sim, fields, n):
     specs = sim.state.specs
     for name in fields:
         spec = specs[name]
-        dims = ("time", "particle") + (("spatial",) if spec.shape == (dim,) else ())
-        var = ds.createVariable(spec.stored_as, spec.dtype, dims, zlib=False,
-                                fletcher32=True,
-                                chunksizes=(1, n) + ((dim,) if len(dims) == 3 else ()))
+        comp = _component_dims(spec.shape, dim)
+        for d, size in zip(comp, spec.shape, strict=True):
+            if d not in ds.dimensions:
+                ds.createDimension(d, size)
+        var = ds.createVariable(spec.stored_as, spec.dtype, ("time", "particle", *comp),
+                                zlib=False, fletcher32=True, chunksizes=(1, n, *spec.shape))
         var.units = spec.units
         var.long_name = spec.long_name or name
         var.coordinates = "phase"
+
+
+def _component_dims(shape, dim) -> tuple:
+    """The netCDF dimensions of a field's components: an axis of the space's size is
+    ``spatial`` (a tensor's second one ``spatial2``), any other of size ``m``
+    ``componentM`` (``componentM_K`` for its ``K``-th repeat within the field)."""
+    out = []
+    for k, size in enumerate(shape):
+        if size == dim and "spatial" not in out:
+            out.append("spatial")
+        elif size == dim and "spatial2" not in out:
+            out.append("spatial2")
+        else:
+            name = f"component{size}"
+            out.append(name if name not in out else f"{name}_{k}")
+    return tuple(out)
 
 
 def _define_phase(ds, sim):
@@ -482,11 +500,13 @@ def _n_particles(f):
 
 
 def _field_components(f):
-    """``{name: components}`` of the particle fields of a history file (1 or 2)."""
+    """``{name: components}`` of the scalar and vector particle fields of a history file
+    (a tensor, with two component axes, has no place in the XDMF view and is left out)."""
     with netCDF4.Dataset(f) as ds:
         return {name: (v.shape[2] if len(v.dimensions) == 3 else 1)
                 for name, v in ds.variables.items()
-                if v.dimensions[:2] == ("time", "particle") and name != "position"}
+                if v.dimensions[:2] == ("time", "particle") and len(v.dimensions) <= 3
+                and name != "position"}
 
 
 def _consistent(path, read):

@@ -15,9 +15,11 @@ import os
 
 from .build import build, check_threads, lattice_volume
 from .plugin import extensive_unit
+from .registry import call_each
 from .runner import OutputSchedule, Runner
 from .schemes import check_name, make_scheme
 from .schemes.base import DIAGNOSTIC_META as _SCHEME_META
+from .state import RECORD_NAMES, VARIABLE_NAME
 
 __all__ = ["Simulation", "lattice_volume"]
 
@@ -174,20 +176,31 @@ class Simulation:
         }
         out.update(self._scheme.diagnostics())
         budget = out["kinetic_energy"]
-        for d in self.pm.hook.sph_diagnostics(state=st, nbrs=nbrs):
+        owner = dict.fromkeys(out, "the core")
+        fields = {self.state.specs[n].stored_as for n in self.saved_fields()}
+        for who, d in call_each(self.pm, "sph_diagnostics", state=st, nbrs=nbrs):
             for k, val in (d or {}).items():
+                if k in owner or k in fields or k in RECORD_NAMES:
+                    by = owner.get(k, "a saved field" if k in fields else "the history")
+                    raise ValueError(
+                        f"sph_diagnostics: plugin '{who}' returns the diagnostic {k!r}, a "
+                        f"name {by} already uses; give it a name of its own")
+                if not isinstance(k, str) or not VARIABLE_NAME.fullmatch(k):
+                    raise ValueError(
+                        f"sph_diagnostics: plugin '{who}' returns the diagnostic {k!r}; a "
+                        f"name is a letter followed by letters, digits or '_' (it becomes "
+                        f"a netCDF variable)")
+                owner[k] = f"plugin '{who}'"
                 try:
                     if isinstance(val, tuple):
                         val, unit, long_name = val
                         self._diag_meta[k] = (unit, long_name)
                     out[k] = float(val)
                 except (TypeError, ValueError):
-                    who = [impl.plugin_name
-                           for impl in self.pm.hook.sph_diagnostics.get_hookimpls()]
                     raise ValueError(
-                        f"sph_diagnostics: {k!r} = {val!r} is not a number; a plugin's "
-                        f"diagnostics map names to numbers or to (number, unit, long_name) "
-                        f"(plugins with diagnostics: {', '.join(who)})") from None
+                        f"sph_diagnostics: plugin '{who}' returns {k!r} = {val!r}, not a "
+                        f"number; a plugin's diagnostics map names to numbers or to "
+                        f"(number, unit, long_name)") from None
                 if k.endswith(("_energy", "_dissipation")):
                     budget += out[k]
         out["energy_total"] = budget

@@ -97,7 +97,14 @@ def _load_factory(name: str):
         return getattr(importlib.import_module(mod), attr)
     eps = _entry_points()
     if name in eps:
-        return eps[name].load()
+        ep = eps[name]
+        try:
+            return ep.load()
+        except (ImportError, AttributeError) as exc:
+            # an installed package whose entry point does not resolve: name both
+            raise ValueError(f"plugin '{name}': its entry point {ep.value!r} (package "
+                             f"{getattr(ep.dist, 'name', '?')}) does not load: "
+                             f"{type(exc).__name__}: {exc}") from None
     raise ValueError(f"unknown plugin '{name}'; known plugins: {', '.join(known_plugins())}")
 
 
@@ -188,6 +195,39 @@ def build_manager(plugins: list, core=None) -> pluggy.PluginManager:
         if name in used:
             raise ValueError(f"plugin '{name}' appears twice in the scene")
         used.add(name)
-        pm.register(p, name=name)
-    pm.check_pending()
+        _check_marked(pm, p, name)
+        try:
+            pm.register(p, name=name)
+        except pluggy.PluginValidationError as exc:
+            raise ValueError(f"plugin '{name}': {exc}") from None
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as exc:
+        # a method marked @hookimpl whose name is no hook of the spec (a misspelling)
+        import difflib
+        import re
+
+        found = re.search(r"unknown hook '(\w+)'", str(exc))
+        near = difflib.get_close_matches(found.group(1), _hook_names(), n=1) if found else []
+        hint = f"; did you mean {near[0]}?" if near else ""
+        who = pm.get_name(exc.plugin) if getattr(exc, "plugin", None) is not None else "?"
+        raise ValueError(f"plugin '{who}': {exc}{hint} (the hooks are: "
+                         f"{', '.join(_hook_names())})") from None
     return pm
+
+
+def _hook_names() -> list[str]:
+    return sorted(n for n in dir(hookspecs) if n.startswith("sph_"))
+
+
+def _check_marked(pm, plugin, name) -> None:
+    """A method named like a hook (``sph_...``) that is not marked ``@hookimpl`` would be
+    ignored in silence, and the scene would run without what it computes."""
+    for attr in dir(plugin):
+        if not attr.startswith("sph_"):
+            continue
+        fn = getattr(plugin, attr, None)
+        if callable(fn) and pm.parse_hookimpl_opts(plugin, attr) is None:
+            raise ValueError(f"plugin '{name}': method {attr} is not marked @hookimpl, so it "
+                             f"would never be called; decorate it with sphframe.hookimpl "
+                             f"(or rename it if it is not a hook)")

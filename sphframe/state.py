@@ -7,6 +7,7 @@ boundary particles (walls) follow and never move. Every per-particle array has l
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -43,6 +44,13 @@ class FieldSpec:
 
 #: the placeholder for the space dimension in a :class:`FieldSpec` shape
 DIM = "dim"
+
+#: a name a history variable may have (a saved field's or a diagnostic's)
+VARIABLE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+#: the history's own variables and dimensions, which no field or diagnostic may take
+RECORD_NAMES = frozenset({"time", "step", "dt", "particle", "spatial", "phase",
+                          "wall_particle", "wall_position"})
 
 
 def resolve_shape(shape, dim: int) -> tuple:

@@ -23,6 +23,10 @@ def interface_density(scene):
     return float(min(0.5 * (rho[a] + rho[b]) for a, b in pairs))
 
 
+class NoLimit(ValueError):
+    """No time-step limit applies (a fluid at rest with no forces and no ``dt_max``)."""
+
+
 def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0):
     """Return ``(dt, reason, hint)``.
 
@@ -46,6 +50,9 @@ def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0
     for lim in plugin_limits:
         if lim is None:
             continue
+        if not (isinstance(lim, (tuple, list)) and len(lim) in (2, 3)):
+            raise ValueError(f"sph_dt_limit: a plugin returned {lim!r}; a limit is (dt, reason) "
+                             f"or (dt, reason, hint), or None for none")
         dt, reason, *hint = lim
         if dt is not None and dt <= 0.0:
             # a finite limit of zero or less is a plugin's bug (None or inf: no limit; NaN,
@@ -60,6 +67,6 @@ def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0
     if dt_max is not None:
         cands.append((float(dt_max), "dt_max", ""))
     if not cands:
-        raise ValueError("no time-step limit applies (fluid at rest with no forces): give the "
+        raise NoLimit("no time-step limit applies (fluid at rest with no forces): give the "
                          "scene dt_max or an initial velocity")
     return min(cands, key=lambda c: c[0])

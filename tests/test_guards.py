@@ -165,3 +165,24 @@ def test_a_stop_right_after_a_record_keeps_the_times_increasing(tmp_path):
     assert ds.sizes["time"] == 4 and np.all(np.diff(ds.time.values) > 0)
     assert list(ds.step.values) == [0, 1, 2, 3]
     ds.close()
+
+
+@pytest.mark.parametrize("fixed", [False, True])
+def test_a_time_step_limit_of_the_wrong_form_is_named(fixed):
+    from sphframe import Plugin, cases, hookimpl
+
+    class Bare(Plugin):
+        name = "bare"
+
+        @hookimpl
+        def sph_dt_limit(self, state, nbrs):
+            return 0.1                              # not (dt, reason)
+
+    sc = cases.get("couette").scene(16)
+    sim = Simulation(Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
+                                                          "boundaries", "dt_max")},
+                              "physics": [*sc.physics, Bare()],
+                              "dt_fixed": 1e-3 if fixed else None}))
+    with pytest.raises(ValueError, match=r"sph_dt_limit: a plugin returned 0.1; a limit is "
+                                         r"\(dt, reason\)"):
+        sim.step()

@@ -288,3 +288,54 @@ def test_live_dataset_still_reads_after_the_run_consolidated(live):
         np.testing.assert_array_equal(ds.pressure.isel(time=1).values,
                                       whole.pressure.values[1])
     ds.close()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_saved_tensors_and_fixed_vectors_are_recorded_and_restart(dim, tmp_path):
+    """A plugin's saved ``("dim", "dim")`` tensor and fixed ``(2,)`` vector (the shapes
+    docs/plugins.md allows) go into the history with dimensions of their own, read back,
+    and restart."""
+
+    class Stress(sphframe.Plugin):
+        name = "stress"
+        dimensions = (2, 3)
+
+        @sphframe.hookimpl
+        def sph_declare_fields(self, scene):
+            return [sphframe.FieldSpec("tau", ("dim", "dim"), saved=True, units="Pa"),
+                    sphframe.FieldSpec("pair", (2,), saved=True)]
+
+        @sphframe.hookimpl
+        def sph_after_step(self, state):
+            nf = state.n_fluid
+            # x-dependent values, so that a record and a restart carry them per particle
+            state["tau"][:nf] = state.x[:nf, 0, None, None] * np.arange(dim * dim).reshape(
+                dim, dim)
+            state["pair"][:nf] = state.x[:nf, :2] + state.t
+
+    box = Box(1.0, 1.0, 1.0) if dim == 3 else Box(1.0, 1.0)
+    sc = Scene(domain=box, dx=0.125 if dim == 3 else 0.1,
+               fluids=[Fluid("water", rho=1000.0, mu=1.0)],
+               physics=["viscosity", Gravity((0.0,) * (dim - 1) + (-9.81,)), Stress()],
+               boundaries=[Walls()], dt_max=0.004, name="tensor")
+    path = tmp_path / "t.nc"
+    sim = Simulation(sc, threads=1)
+    sim.run(0.02, 0.01, out=path)
+    with open_history(path) as ds:
+        assert ds.tau.dims == ("time", "particle", "spatial", "spatial2")
+        assert ds.tau.shape[2:] == (dim, dim) and ds.tau.attrs["units"] == "Pa"
+        want = "spatial" if dim == 2 else "component2"
+        assert ds.pair.dims == ("time", "particle", want)
+        last = ds.isel(time=-1)
+        np.testing.assert_array_equal(last.tau.values, sim.state.fluid_by_id("tau"))
+        np.testing.assert_array_equal(last.pair.values, sim.state.fluid_by_id("pair"))
+        n = ds.sizes["time"]
+    # the XDMF view shows the vector, component by component, and leaves the tensor out
+    from sphframe.export import write_xdmf
+
+    view = open(write_xdmf(path, tmp_path / "t.xdmf")).read()
+    assert 'Name="pair_x"' in view and 'Name="pair_y"' in view and "tau" not in view
+    sim2 = Simulation(sc, threads=1).restart(path)
+    np.testing.assert_array_equal(sim2.state.fluid_by_id("tau"), sim.state.fluid_by_id("tau"))
+    out = sim2.run(0.03, 0.01, out=path)
+    assert out.sizes["time"] == n + 1 and out.tau.shape[1:] == (sim.state.n_fluid, dim, dim)

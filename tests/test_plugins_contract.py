@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pluggy
 import pytest
 
 import sphframe
@@ -87,7 +86,9 @@ def test_misspelled_hook_is_rejected(no_gravity_scene):
         def sph_forcez(self, acc):
             acc += 1.0
 
-    with pytest.raises(pluggy.PluginValidationError, match="sph_forcez"):
+    # a ValueError like every bad input, naming the plugin and the hooks there are
+    with pytest.raises(ValueError, match=r"plugin 'typo': unknown hook 'sph_forcez'.*did you "
+                                         r"mean sph_forces\?"):
         no_gravity_scene(physics=[Typo()])
 
 
@@ -99,7 +100,7 @@ def test_hook_with_unknown_argument_is_rejected(no_gravity_scene):
         def sph_forces(self, accel):
             pass
 
-    with pytest.raises(pluggy.PluginValidationError, match="accel"):
+    with pytest.raises(ValueError, match="(?s)badarg.*accel"):
         no_gravity_scene(physics=[BadArg()])
 
 
@@ -261,6 +262,87 @@ def test_a_diagnostic_that_is_no_number_is_named(value, no_gravity_scene):
             return {"thing": value}
 
     sim = sphframe.Simulation(no_gravity_scene(physics=[Odd()]))
-    with pytest.raises(ValueError, match=r"sph_diagnostics: 'thing' = .* is not a number; .*"
-                                         r"\(plugins with diagnostics: .*odd"):
+    with pytest.raises(ValueError, match=r"sph_diagnostics: plugin 'odd' returns 'thing' = .*, "
+                                         r"not a number"):
         sim.diagnostics()
+
+
+def test_a_hook_method_without_the_marker_is_refused(no_gravity_scene):
+    class Forgot(Plugin):
+        name = "forgot"
+
+        def sph_forces(self, state, acc):            # no @hookimpl: never called
+            acc[:, 0] += 1.0
+
+    with pytest.raises(ValueError, match="plugin 'forgot': method sph_forces is not marked "
+                                         "@hookimpl"):
+        no_gravity_scene(physics=[Forgot()])
+
+
+@pytest.mark.parametrize("key,by", [("kinetic_energy", "the core"),
+                                    ("colour_like", "plugin 'first'"),
+                                    ("velocity", "a saved field"), ("time", "the history")])
+def test_a_diagnostic_may_not_take_a_name_in_use(key, by, no_gravity_scene):
+    class First(sphframe.Plugin):
+        name = "first"
+
+        @sphframe.hookimpl
+        def sph_diagnostics(self, state, nbrs):
+            return {"colour_like": 1.0}
+
+    class Second(sphframe.Plugin):
+        name = "second"
+
+        @sphframe.hookimpl
+        def sph_diagnostics(self, state, nbrs):
+            return {key: 5.0}
+
+    sim = sphframe.Simulation(no_gravity_scene(physics=[First(), Second()]))
+    with pytest.raises(ValueError, match=rf"plugin '(first|second)' returns the diagnostic "
+                                         rf"'{key}', a name {by} already uses"):
+        sim.diagnostics()
+
+
+def test_a_diagnostic_name_must_be_a_variable_name(no_gravity_scene):
+    class Slash(sphframe.Plugin):
+        name = "slash"
+
+        @sphframe.hookimpl
+        def sph_diagnostics(self, state, nbrs):
+            return {"a/b": 1.0}
+
+    with pytest.raises(ValueError, match="plugin 'slash' returns the diagnostic 'a/b'; a name"):
+        sphframe.Simulation(no_gravity_scene(physics=[Slash()])).diagnostics()
+
+
+@pytest.mark.parametrize("spec,match", [
+    (FieldSpec("p2", (), saved=True, history_name="pressure"),
+     "field 'p2' \\(declared by fields\\) is saved as 'pressure', a name field 'p'"),
+    (FieldSpec("velocity", (), saved=True), "saved as 'velocity', a name field 'v'"),
+    (FieldSpec("step", (), saved=True), "saved as 'step', a name the history itself"),
+    (FieldSpec("x y", (), saved=True), "saved as 'x y'; a history name is a letter"),
+    (("heat", ()), "plugin 'fields' returns \\('heat', \\(\\)\\); it must return a list "
+                   "of sphframe.FieldSpec")])
+def test_saved_fields_need_names_of_their_own(spec, match, no_gravity_scene):
+    class Fields(sphframe.Plugin):
+        name = "fields"
+
+        @sphframe.hookimpl
+        def sph_declare_fields(self, scene):
+            return [spec]
+
+    with pytest.raises(ValueError, match=match):
+        sphframe.Simulation(no_gravity_scene(physics=[Fields()]))
+
+
+def test_an_entry_point_that_does_not_load_is_named(monkeypatch):
+    from importlib.metadata import EntryPoint
+
+    from sphframe import registry
+
+    ep = EntryPoint("ghost", "sphframe_no_such_package.forces:Ghost", "sphframe.plugins")
+    monkeypatch.setattr(registry, "_entry_points", lambda: {"ghost": ep})
+    with pytest.raises(ValueError, match="plugin 'ghost': its entry point "
+                                         "'sphframe_no_such_package.forces:Ghost'.*does not "
+                                         "load: ModuleNotFoundError"):
+        registry.resolve("ghost")

@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import operators as op
 from ..geometry import SIDE_AXIS
-from ..timestep import choose_dt
+from ..timestep import NoLimit, choose_dt
 
 #: (unit, long name) of the diagnostics a scheme records
 DIAGNOSTIC_META = {
@@ -159,7 +159,7 @@ class Scheme:
                     lim, why, _ = choose_dt(st, sc.cfl,
                                             self.hook.sph_dt_limit(state=st, nbrs=nb),
                                             sc.dt_max, acc, sc.dt_scale)
-                except ValueError:                  # no limit applies (at rest, no forces)
+                except NoLimit:                     # at rest, no forces: nothing to break
                     lim, why = math.inf, ""
                 if dt > lim:
                     logging.getLogger("sphframe").warning(
