@@ -23,8 +23,8 @@ def test_time_step_far_above_the_limit_stops_with_diagnosis(tmp_path):
         sim.run(t_end=2000 * limit * 200, output_every=5 * 200 * limit, out=out)
     err = e.value
     msg = str(err)
-    assert err.check in ("non-finite values", "particle left the domain", "pressure solve",
-                         "time step collapsed")
+    assert err.check in ("non-finite values", "non-finite force", "particle left the domain",
+                         "pressure solve", "time step collapsed")
     assert f"step {err.step}" in msg and "dt_fixed" in msg and str(out) in msg
     if err.particle is not None:
         assert err.phase in ("bulk", "drop") and len(err.position) == 2
@@ -186,3 +186,20 @@ def test_a_time_step_limit_of_the_wrong_form_is_named(fixed):
     with pytest.raises(ValueError, match=r"sph_dt_limit: a plugin returned 0.1; a limit is "
                                          r"\(dt, reason\)"):
         sim.step()
+
+
+def test_a_plugin_force_gone_nan_is_named():
+    with pytest.raises(SimulationDiverged, match=r"non-finite force at step 4.*plugin 'push' "
+                                                 r"\(sph_forces\) gave a NaN or infinite "
+                                                 r"acceleration to 5 particle"):
+        Simulation(_pushed(2, None, 3), threads=1).run(0.1, output_every=0.01)
+
+
+def test_a_step_cut_to_the_output_time_keeps_its_limit_in_the_diagnosis():
+    sc = _pushed(2, 1, 1)
+    sc.dt_fixed = None
+    sc.dt_max = 0.013                        # records every 0.01: each step is cut
+    with pytest.raises(SimulationDiverged) as e:
+        Simulation(sc, threads=1).run(0.05, output_every=0.01)
+    assert "time step limited by dt_max, shortened to the output time" in str(e.value)
+    assert "lower dt_max" in e.value.suggestion

@@ -100,8 +100,9 @@ def test_guard_trips_and_rolls_back(scheme, tmp_path):
     out = tmp_path / "unstable.nc"
     with pytest.raises(SimulationDiverged) as e:
         sim.run(t_end=2000 * limit * 200, output_every=5 * 200 * limit, out=out)
-    assert e.value.check in ("non-finite values", "particle left the domain",
-                             "pressure solve", "time step collapsed"), str(e.value)
+    assert e.value.check in ("non-finite values", "non-finite force",
+                             "particle left the domain", "pressure solve",
+                             "time step collapsed"), str(e.value)
     assert f"step {e.value.step}" in str(e.value) and str(out) in str(e.value)
     ds = open_history(out)
     assert "stopped" in ds.attrs and ds.attrs["scheme"] == scheme

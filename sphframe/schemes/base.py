@@ -135,8 +135,41 @@ class Scheme:
         acc = st.acc[: st.n_fluid]
         acc[:] = 0.0
         self.hook.sph_forces(state=st, nbrs=nb, acc=acc)
+        if not np.isfinite(acc).all():
+            self._non_finite_force(nb, acc)
         sw.lap("forces")
         return acc
+
+    def _non_finite_force(self, nb, acc):
+        """Stop with the plugin whose ``sph_forces`` made the acceleration NaN or inf
+        (each is called again, alone, into a scratch array: the run stops here and goes
+        back to its last good step, so a second call changes nothing that is kept)."""
+        from ..guards import SimulationDiverged
+
+        st = self.state
+        bad = ~np.isfinite(acc).all(axis=1)
+        culprits = []
+        for impl in reversed(self.hook.sph_forces.get_hookimpls()):
+            scratch = np.zeros_like(acc)
+            given = {"state": st, "nbrs": nb, "acc": scratch}
+            impl.function(**{a: given[a] for a in impl.argnames})
+            if not np.isfinite(scratch).all():
+                culprits.append(impl.plugin_name)
+        from ..guards import likely_cause
+        from ..registry import BUILTINS
+
+        who = (f"plugin {', '.join(repr(c) for c in culprits)} (sph_forces)" if culprits
+               else "the forces together (no plugin alone)")
+        if all(c in BUILTINS for c in culprits):
+            # the built-in physics blew up: the state went bad, and the step is the suspect
+            cause, suggestion = likely_cause(st.dt_reason, st.dt_hint)
+        else:
+            cause = "that plugin's force (or a field it reads) is not finite"
+            suggestion = "check the plugin's inputs and formula"
+        raise SimulationDiverged(
+            "non-finite force", st.step + 1, st.t,
+            f"{who} gave a NaN or infinite acceleration to {int(bad.sum())} particle(s)",
+            cause=cause, suggestion=suggestion)
 
     def choose_step(self, acc, t_stop, nb=None):
         """``(dt, reason, dt_natural)``: the scene's fixed step or the stability limits
@@ -187,7 +220,9 @@ class Scheme:
             if n_left <= 2:
                 dt = remaining / n_left
                 if n_left == 1:
-                    reason = "output time"
+                    # the limit that set the step stays first: the guards' diagnosis and
+                    # the plugin's hint are about it, not about the output schedule
+                    reason = f"{reason}, shortened to the output time"
         return dt, reason, dt_natural
 
     def interfacial_forces(self, nb, coef, acc_coef, source, acc):
