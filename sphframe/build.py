@@ -206,20 +206,6 @@ class Model:
         return self.nbrs
 
 
-def _phases(scene, x):
-    fl = scene.fluids
-    bulk = next(k for k, f in enumerate(fl) if f.region is None)
-    phase = np.full(x.shape[0], bulk, dtype=np.int64)
-    for k, f in enumerate(fl):
-        if f.region is not None:
-            phase[f.region.contains(x)] = k
-    for k, f in enumerate(fl):
-        if not np.any(phase == k):
-            raise ValueError(f"Fluid '{f.name}': its region holds no particle at dx = "
-                             f"{scene.dx:g}; enlarge the region or refine dx")
-    return phase
-
-
 def _check_requires(scene, st, scheme):
     """Every name a plugin requires is a declared field or a core quantity; returns the
     core quantities requested (by the plugins and the scheme)."""
@@ -327,7 +313,7 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
                          f"{period.tolist()}")
 
     xf = lattice(scene.domain, dx)
-    phase = _phases(scene, xf)
+    phase = scene.phases(xf)
     blocks = [b for b in hook.sph_boundary_particles(scene=scene, dx=dx, h=h) if b]
     xb = np.concatenate([b["x"] for b in blocks]) if blocks else np.zeros((0, dim))
     vb = np.concatenate([b["v"] for b in blocks]) if blocks else np.zeros((0, dim))

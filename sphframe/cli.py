@@ -317,7 +317,8 @@ def build_parser():
     s = sub.add_parser("accuracy", help="error against wall time over resolutions")
     common(s, many=True)
     s.add_argument("--nx", type=int, nargs="+", default=None, help="resolutions")
-    s.add_argument("--out", default=None, help="output prefix (CSV, netCDF, PNG)")
+    s.add_argument("--out", default=None,
+                   help="output prefix: PREFIX.csv, PREFIX.png (a resolution study: PREFIX.nc too)")
     s.add_argument("--keep-histories", action="store_true",
                    help="also keep each run's history as PREFIX-nxN.nc")
     s.add_argument("--time-levels", type=int, default=None, metavar="N",

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import registry
-from .geometry import AXES, SIDES, Box, Shape, lattice_counts, sides_for
+from .geometry import AXES, SIDES, Box, Shape, lattice, lattice_counts, sides_for
 from .kernel import H_FACTOR
 
 MIN_PARTICLES_ACROSS = 8
@@ -23,6 +23,10 @@ def check_number(owner: str, name: str, value, *, lo=None, hi=None, lo_open=Fals
     if value is None and allow_none:
         return value
     rng = _range_text(lo, hi, lo_open)
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        # float() would take True as 1 and "1000" as 1000.0: a flag or a string where a
+        # number belongs is a mistake in the caller's data
+        raise ValueError(f"{owner}: {name} must be a number {rng}, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -259,6 +263,33 @@ class Scene:
             if b is not None and (np.any(b[0] < lo - 1e-12) or np.any(b[1] > hi + 1e-12)):
                 raise ValueError(f"Fluid '{f.name}': region {f.region} reaches outside the domain "
                                  f"{box}")
+        self.phases(lattice(self.domain, self.dx))
+
+    def phases(self, x) -> np.ndarray:
+        """The fluid index of each position in ``x``: the region that holds it, else the
+        bulk (the fluid with ``region=None``). Regions must not overlap, and every fluid
+        must hold a particle of the lattice ``x``; otherwise ``ValueError``."""
+        fl = self.fluids
+        bulk = next(k for k, f in enumerate(fl) if f.region is None)
+        phase = np.full(x.shape[0], -1, dtype=np.int64)
+        for k, f in enumerate(fl):
+            if f.region is None:
+                continue
+            inside = np.asarray(f.region.contains(x), dtype=bool)
+            both = inside & (phase >= 0)
+            if both.any():
+                other = fl[int(phase[np.argmax(both)])].name
+                raise ValueError(
+                    f"Fluid '{f.name}': its region overlaps that of Fluid '{other}' "
+                    f"({int(both.sum())} particles in both); regions must be disjoint (a "
+                    f"fluid inside another: give the outer one region=outer & ~inner)")
+            phase[inside] = k
+        phase[phase < 0] = bulk
+        for k, f in enumerate(fl):
+            if not np.any(phase == k):
+                raise ValueError(f"Fluid '{f.name}': its region holds no particle at dx = "
+                                 f"{self.dx:g}; enlarge the region or refine dx")
+        return phase
 
     def _resolve_plugins(self):
         plugins = [registry.resolve(p) for p in self.physics]

@@ -163,10 +163,26 @@ def test_fluid_at_rest_without_any_time_limit():
         sim.run(t_end=0.1)
 
 
-def test_region_holding_no_particle_raises_at_simulation():
-    sc = scene(fluids=two_fluids(Circle((0.5, 0.5), 0.01)))
+def test_region_holding_no_particle_raises_at_the_scene():
     with pytest.raises(ValueError, match="Fluid 'oil': its region holds no particle"):
-        Simulation(sc)
+        scene(fluids=two_fluids(Circle((0.5, 0.5), 0.01)))
+
+
+def test_overlapping_regions_are_refused():
+    fluids = [Fluid("water", rho=1000.0), Fluid("oil", rho=800.0, region=Circle((0.5, 0.5), 0.3)),
+              Fluid("air", rho=1.0, region=Circle((0.5, 0.5), 0.15))]
+    with pytest.raises(ValueError, match=r"Fluid 'air': its region overlaps that of Fluid "
+                                         r"'oil' \(\d+ particles in both\).*outer & ~inner"):
+        scene(fluids=fluids)
+    # the region algebra the message points to is accepted
+    fluids[1] = Fluid("oil", rho=800.0, region=Circle((0.5, 0.5), 0.3) & ~Circle((0.5, 0.5), 0.15))
+    assert len(scene(fluids=fluids).fluids) == 3
+
+
+@pytest.mark.parametrize("value", [True, "1000"])
+def test_a_flag_or_a_string_is_no_density(value):
+    with pytest.raises(ValueError, match=r"Fluid 'w': rho must be a number \(0, inf\), got"):
+        Fluid("w", rho=value)
 
 
 def test_initial_velocity_of_wrong_shape():
