@@ -2,8 +2,9 @@
 while the run is still writing it.
 
 Layout: dimensions ``time`` (unlimited), ``particle`` (fluid particles, stable ids),
-``spatial`` (2) and ``wall_particle``; coordinates ``time`` (s), ``particle``,
-``phase(particle)`` with ``flag_values``/``flag_meanings``; particle variables
+``spatial`` (2 or 3) and ``wall_particle``; coordinates ``time`` (s of simulated time),
+``particle``, ``phase(particle)`` with ``flag_values``/``flag_meanings`` and the label
+``spatial_label(spatial)`` ("x", "y", "z"); particle variables
 ``position``, ``velocity``, ``pressure`` and every saved plugin field over
 ``(time, particle[, spatial])``; scalar diagnostics over ``time``; global attributes with
 the scene and the plugins and their parameters as JSON strings; ``run_status``
@@ -175,10 +176,10 @@ def _define_records(ds, sim, fields, n):
     # every variable carries an HDF5 Fletcher-32 checksum, so damaged bytes are an
     # error on reading instead of silently wrong numbers (see open_history)
     t = ds.createVariable("time", "f8", ("time",), fletcher32=True)
+    # seconds of simulated time, not a date: CF's standard_name "time" (and axis "T")
+    # would ask for units "s since <date>", which xarray decodes into datetimes
     t.units = "s"
     t.long_name = "simulated time"
-    t.standard_name = "time"
-    t.axis = "T"
     sv = ds.createVariable("step", "i8", ("time",), fletcher32=True)
     sv.long_name = "step number"
     sv.units = "1"                          # a count (CF: dimensionless)
@@ -196,7 +197,7 @@ def _define_records(ds, sim, fields, n):
                                 zlib=False, fletcher32=True, chunksizes=(1, n, *spec.shape))
         var.units = spec.units
         var.long_name = spec.long_name or name
-        var.coordinates = "phase"
+        var.coordinates = "phase spatial_label" if "spatial" in comp else "phase"
 
 
 def _component_dims(shape, dim) -> tuple:
@@ -298,13 +299,16 @@ class HistoryWriter:
         p = ds.createVariable("particle", "i8", ("particle",))
         p.long_name = "particle id"
         p[:] = np.arange(st.n_fluid)
-        sp = ds.createVariable("spatial", str, ("spatial",))
+        # the components' names: a label (CF auxiliary coordinate), since a coordinate
+        # variable proper must be numeric
+        sp = ds.createVariable("spatial_label", str, ("spatial",))
         sp.long_name = "cartesian component"
         for k in range(st.dim):
             sp[k] = "xyz"[k]
         _define_phase(ds, sim)
         wx = ds.createVariable("wall_position", "f8", ("wall_particle", "spatial"),
                                fletcher32=True)
+        wx.coordinates = "spatial_label"
         wx.units = "m"
         wx.long_name = "position of wall (dummy) particles"
         wx[:] = st.x[st.n_fluid:]

@@ -49,8 +49,8 @@ DIM = "dim"
 VARIABLE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 #: the history's own variables and dimensions, which no field or diagnostic may take
-RECORD_NAMES = frozenset({"time", "step", "dt", "particle", "spatial", "phase",
-                          "wall_particle", "wall_position"})
+RECORD_NAMES = frozenset({"time", "step", "dt", "particle", "spatial", "spatial_label",
+                          "phase", "wall_particle", "wall_position"})
 
 
 def resolve_shape(shape, dim: int) -> tuple:

@@ -167,9 +167,9 @@ def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> x
             if k in r["scalars"]:
                 data[k][idx] = _on_grid(t, r["time"], r["scalars"][k])
     dims = tuple(names)
-    coords = {n: (n, _coord(params[n])) for n in names}
-    coords["time"] = ("time", t, {"units": "s", "long_name": "simulated time",
-                                  "standard_name": "time"})
+    coords = {n: (n, _coord(params[n]), {"long_name": f"swept case parameter {n}"})
+              for n in names}
+    coords["time"] = ("time", t, {"units": "s", "long_name": "simulated time"})
     ds = xr.Dataset(coords=coords)
     for k, v in data.items():
         u, ln = units.get(k, ("", k))

@@ -522,7 +522,7 @@ def test_3d_history_has_three_spatial_components_and_restarts(tmp_path):
     c = cases.get("abc-flow")
     full = Simulation(c.scene(10), threads=1).run(0.5, 0.1, out=tmp_path / "full.nc")
     assert full.position.dims == ("time", "particle", "spatial")
-    assert [str(s) for s in full.spatial.values] == ["x", "y", "z"]
+    assert [str(s) for s in full.spatial_label.values] == ["x", "y", "z"]
     assert full.velocity.shape[1:] == (1000, 3)
     part = tmp_path / "part.nc"
     Simulation(c.scene(10), threads=1).run(0.3, 0.1, out=part)

@@ -53,8 +53,11 @@ def test_dimensions_and_coordinates(run, opener):
         np.testing.assert_allclose(ds.time.values, [0.0, 0.02, 0.04, 0.05], atol=1e-12)
         assert ds.time.dtype == np.float64
         assert ds.time.attrs["units"] == "s"
-        assert ds.time.attrs["standard_name"] == "time"
-        assert list(ds.spatial.values) == ["x", "y"]
+        # CF: seconds of simulated time, no date (so no standard_name "time"), and the
+        # components' names as a label, not as a (string) coordinate variable
+        assert "standard_name" not in ds.time.attrs and "axis" not in ds.time.attrs
+        assert list(ds.spatial_label.values) == ["x", "y"] and "spatial" not in ds.variables
+        assert ds.velocity.spatial_label.dims == ("spatial",)
         np.testing.assert_array_equal(ds.particle.values, np.arange(100))
         assert "phase" in ds.coords and ds.phase.dims == ("particle",)
         assert ds.position.dims == ("time", "particle", "spatial")
