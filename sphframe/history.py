@@ -649,9 +649,29 @@ def _open_base(path):
     return ds
 
 
+#: the scalars of record files read so far, by (file, record, its inode, mtime, size): a
+#: record file is renamed into place whole and never written again, so a reader that
+#: polls a live run (sphframe watch) opens each record file once, not at every look
+_SCALARS_SEEN: dict = {}
+_SCALARS_KEPT = 200_000
+
+
 def _record_scalars(f, k, path):
     """The variables over time only (time, step, dt, diagnostics) of record file ``f``:
     ``{name: (value, attrs)}``; checks that it is record ``k`` of ``path``."""
+    st = os.stat(f)                                  # FileNotFoundError: consolidated
+    key = (os.path.abspath(f), k, os.path.abspath(path), st.st_ino, st.st_mtime_ns,
+           st.st_size)
+    got = _SCALARS_SEEN.get(key)
+    if got is None:
+        got = _read_record_scalars(f, k, path)
+        if len(_SCALARS_SEEN) >= _SCALARS_KEPT:
+            _SCALARS_SEEN.clear()
+        _SCALARS_SEEN[key] = got
+    return got
+
+
+def _read_record_scalars(f, k, path):
     try:
         ds = netCDF4.Dataset(f)
     except FileNotFoundError:

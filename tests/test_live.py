@@ -321,3 +321,33 @@ def test_sigterm_keeps_the_records_and_the_run_restarts(tmp_path):
     assert main(["run", "couette", "--nx", "10", "--restart", str(path), "--quiet",
                  "--threads", "1", "--t-end", str(float(ds.time[-1]) + 0.1)]) == 0
     assert open_history(path).sizes["time"] > n
+
+
+def test_a_reader_that_polls_reads_each_record_file_once(tmp_path, monkeypatch):
+    """sphframe watch opens the history at every poll: the scalars of a record file (which
+    never changes once in place) are read once, and a new file at the same place (a new
+    run at the same path) is read again."""
+    import sphframe.history as history
+
+    path = tmp_path / "h.nc"
+    w = running_history(path, 4)
+    reads = []
+    real = history._read_record_scalars
+    monkeypatch.setattr(history, "_read_record_scalars",
+                        lambda f, k, p: reads.append(k) or real(f, k, p))
+    for _ in range(3):
+        with open_history(path) as ds:
+            assert ds.sizes["time"] == 4
+    assert sorted(reads) == [0, 1, 2, 3]
+    w.write(w.sim.diagnostics())
+    with open_history(path) as ds:
+        assert ds.sizes["time"] == 5
+    assert sorted(reads) == [0, 1, 2, 3, 4]
+    w.close()
+    # a new run at the same path: new record files under the same names are read anew
+    reads.clear()
+    w = running_history(path, 3)
+    with open_history(path) as ds:
+        np.testing.assert_array_equal(ds.step.values, [0, 1, 2])
+    assert sorted(reads) == [0, 1, 2]
+    w.close()
