@@ -37,6 +37,17 @@ DIAGNOSTIC_META = {
 EXTENSIVE = {"kinetic_energy": " per unit depth", "energy_total": ""}
 
 
+def _describe(f) -> str | None:
+    """A callable as text for the history: its qualified name, or its repr for a
+    configured object (a case's velocity field with its parameters)."""
+    if f is None:
+        return None
+    name = getattr(f, "__qualname__", None)
+    if name is not None and not name.endswith("<lambda>"):
+        return f"{getattr(f, '__module__', '?')}.{name}"
+    return repr(f) if name is None else f"a lambda in {getattr(f, '__module__', '?')}"
+
+
 class Simulation:
     """A run of a :class:`~sphframe.scene.Scene`.
 
@@ -138,10 +149,11 @@ class Simulation:
         return {
             "name": sc.name, "dx": sc.dx, "h": sc.h, "cfl": sc.cfl,
             "domain": {"origin": list(sc.domain.origin), "width": sc.domain.width,
-                       "height": sc.domain.height},
+                       "height": sc.domain.height, "size": list(sc.domain.size)},
             "fluids": [{"name": f.name, "rho": f.rho, "mu": f.mu, "eps": f.eps,
                         "sigma": f.sigma, "region": repr(f.region)} for f in sc.fluids],
             "pressure_reference": sc.pressure_reference, "meta": sc.meta,
+            "initial_velocity": _describe(sc.initial_velocity),
         }
 
     def scheme_attrs(self) -> dict:

@@ -43,8 +43,8 @@ def _git(args, cwd):
 @functools.lru_cache(maxsize=1)
 def git_state() -> tuple[str, bool | str]:
     """``(commit, dirty)`` of the checkout the package runs from, or ``("unknown",
-    "unknown")``. ``dirty``: a tracked file differs from the commit (untracked files, such
-    as run outputs, do not count)."""
+    "unknown")``. ``dirty``: a tracked file differs from the commit, or an untracked file
+    lies in the package (untracked files elsewhere, such as run outputs, do not count)."""
     here = Path(__file__).resolve().parent
     unknown = ("unknown", "unknown")
     try:
@@ -59,16 +59,19 @@ def git_state() -> tuple[str, bool | str]:
             return unknown
         head = _git(["rev-parse", "HEAD"], root)
         status = _git(["status", "--porcelain", "--untracked-files=no"], root)
+        # a new file inside the package is code the run may import: it counts
+        new = _git(["status", "--porcelain", "--untracked-files=all", "--", "sphframe"], root)
     except (OSError, subprocess.SubprocessError):
         return unknown
-    if head.returncode != 0 or status.returncode != 0:
+    if head.returncode != 0 or status.returncode != 0 or new.returncode != 0:
         return unknown
-    return head.stdout.strip(), bool(status.stdout.strip())
+    return head.stdout.strip(), bool(status.stdout.strip() or new.stdout.strip())
 
 
 def provenance(sim=None) -> dict:
     """Provenance of a run of ``sim`` (a :class:`~sphframe.Simulation`): sphframe version,
-    git commit and dirty flag, scheme, numba threads, Python and library versions."""
+    git commit and dirty flag, scheme, numba threads, Python and library versions, and
+    the scene's plugins with the installed packages the third-party ones come from."""
     import numba
 
     commit, dirty = git_state()
@@ -79,12 +82,47 @@ def provenance(sim=None) -> dict:
            "python_version": platform.python_version()}
     for lib in LIBRARIES:
         out[f"{lib}_version"] = _dist_version(lib)
+    scene = getattr(sim, "scene", None)
+    if scene is not None:
+        out["plugins"] = list(scene.plugin_names)
+        out["plugin_packages"] = plugin_packages(scene.plugins)
+    return out
+
+
+def plugin_packages(plugins) -> dict:
+    """``{plugin name: "distribution version"}`` of the plugins that come from another
+    installed package than sphframe (a plugin defined in a script: its module's name)."""
+    from importlib.metadata import packages_distributions
+
+    from .registry import plugin_name
+
+    dists = None
+    out = {}
+    for p in plugins:
+        module = type(p).__module__ or "?"
+        top = module.split(".")[0]
+        if top == "sphframe":
+            continue
+        if dists is None:
+            dists = packages_distributions()
+        names = dists.get(top) or []
+        out[plugin_name(p)] = (", ".join(f"{d} {_dist_version(d)}" for d in names) if names
+                               else f"module {module} (not an installed package)")
     return out
 
 
 def history_attrs(sim=None) -> dict:
-    """:func:`provenance` as netCDF global attributes (booleans as "true"/"false")."""
+    """:func:`provenance` as netCDF global attributes (booleans as "true"/"false", the
+    plugin packages as JSON)."""
+    import json
+
     out = {}
     for k, v in provenance(sim).items():
-        out[k] = ("true" if v else "false") if isinstance(v, bool) else v
+        if k == "plugins":              # the history has them as plugin_names (and the
+            continue                    # attribute "plugins" holds their settings)
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, dict):
+            v = json.dumps(v, sort_keys=True)
+        out[k] = v
     return out

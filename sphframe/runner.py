@@ -90,8 +90,11 @@ def _scene_differences(attrs, sim) -> list[str]:
         if attr == "scene":
             for d in (theirs, mine):
                 d.pop("cfl", None)
+                d.pop("initial_velocity", None)      # a restart starts from the record
                 meta = d.pop("meta", None) or {}
                 d["case"] = meta.get("case")
+            if "size" not in (theirs.get("domain") or {}):
+                (mine.get("domain") or {}).pop("size", None)    # written before it was kept
             keys = sorted(set(theirs) | set(mine))
             out += [k for k in keys if theirs.get(k) != mine.get(k)]
         elif attr == "plugins":

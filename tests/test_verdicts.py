@@ -381,3 +381,25 @@ def test_case_base_result_keeps_a_case_without_table_rows_out(monkeypatch):
 
     with pytest.raises(ValueError, match="has no rows for it"):
         Nameless().tolerance(20)
+
+
+def test_provenance_names_the_plugins_and_where_third_party_ones_come_from(tmp_path):
+    class Drag(sphframe.Plugin):
+        name = "drag"
+
+        @sphframe.hookimpl
+        def sph_forces(self, state, acc):
+            acc -= 0.1 * state.v[: state.n_fluid]
+
+    sc = cases.get("hydrostatic").scene(12)
+    sc = sphframe.Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
+                                                            "boundaries", "dt_max", "meta")},
+                          "physics": [*sc.physics, Drag()]})
+    sim = Simulation(sc, threads=1)
+    p = provenance.provenance(sim)
+    assert "drag" in p["plugins"] and "gravity" in p["plugins"]
+    # built-ins are sphframe's own; a plugin from a script names its module
+    assert p["plugin_packages"] == {"drag": f"module {__name__} (not an installed package)"}
+    sim.run(0.005, out=tmp_path / "h.nc")
+    with sphframe.open_history(tmp_path / "h.nc") as ds:
+        assert json.loads(ds.attrs["plugin_packages"]) == p["plugin_packages"]
