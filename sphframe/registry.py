@@ -108,17 +108,38 @@ def _load_factory(name: str):
     raise ValueError(f"unknown plugin '{name}'; known plugins: {', '.join(known_plugins())}")
 
 
+def _construct(name, factory):
+    """``factory()``, or a ``ValueError`` naming the arguments a plugin given by name (or
+    by class) needs: it cannot be built without them."""
+    import inspect
+
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return factory()
+    try:
+        sig.bind()
+    except TypeError:
+        need = [p.name for p in sig.parameters.values()
+                if p.default is p.empty and p.kind in (p.POSITIONAL_ONLY,
+                                                       p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        cls = getattr(factory, "__name__", name)
+        raise ValueError(f"plugin {name!r} needs {', '.join(need)}: give it configured, as "
+                         f"{cls}({', '.join(f'{n}=...' for n in need)}), not by name") from None
+    return factory()
+
+
 def resolve(spec):
     """Turn a scene entry (a name, a plugin class or a plugin instance) into an instance."""
     if isinstance(spec, str):
         factory = _load_factory(spec)
-        plugin = factory() if callable(factory) else factory
+        plugin = _construct(spec, factory) if callable(factory) else factory
         if not _is_plugin(plugin):
             raise ValueError(f"plugin {spec!r} gave {plugin!r}, which is not a plugin (an "
                              f"object with @hookimpl sph_* methods)")
         return plugin
     if isinstance(spec, type):
-        return spec()
+        return _construct(spec.__name__, spec)
     if spec is None:
         raise ValueError("None is not a plugin; remove it from the scene's lists")
     if not _is_plugin(spec):

@@ -346,3 +346,26 @@ def test_an_entry_point_that_does_not_load_is_named(monkeypatch):
                                          "'sphframe_no_such_package.forces:Ghost'.*does not "
                                          "load: ModuleNotFoundError"):
         registry.resolve("ghost")
+
+
+def test_a_plugin_that_needs_arguments_given_by_name_is_told_so(no_gravity_scene):
+    class Needy(sphframe.Plugin):
+        name = "needy"
+
+        def __init__(self, strength, scale=1.0):
+            self.strength = strength
+
+        @sphframe.hookimpl
+        def sph_forces(self, acc):
+            acc[:, 0] += self.strength
+
+    sphframe.register_plugin("needy", Needy)
+    try:
+        with pytest.raises(ValueError, match=r"plugin 'needy' needs strength: give it "
+                                             r"configured, as Needy\(strength=\.\.\.\)"):
+            no_gravity_scene(physics=["needy"])
+        with pytest.raises(ValueError, match="needs strength"):
+            no_gravity_scene(physics=[Needy])
+        assert no_gravity_scene(physics=[Needy(2.0)]) is not None
+    finally:
+        unregister_plugin("needy")
