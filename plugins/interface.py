@@ -21,12 +21,22 @@ The outline spread ``outline_radius_cv`` (angular sectors) is 2D only."""
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from sphframe import diagnostics as dg
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin
 from sphframe.scene import check_number
+
+log = logging.getLogger("sphframe")
+
+#: below this many contour smoothings (2 h = 3.2 dx) of equivalent radius, the 3D 0.5
+#: isosurface is said to be unreliable (its area reads 0.34 / 0.50 / 0.73 of 4 pi r^2 at
+#: r = 3 / 3.6 / 4.8 dx, and vanishes at 2.5 dx; its volume is 0.82 of the phase's at
+#: r = 7.5 dx, where the sphericity, a ratio, is still within 2e-3)
+COARSE_RADIUS = 1.5
 
 
 class Interface(Plugin):
@@ -80,6 +90,7 @@ class Interface(Plugin):
                                            lo=1.0, hi=3.2)
         self.contour_smoothing = check_number("interface", "contour_smoothing",
                                               contour_smoothing, lo=0.5, hi=4.0)
+        self._said_coarse = False
 
     def params(self):
         return {"radius": self.radius, "band_times_h": self.band,
@@ -97,6 +108,10 @@ class Interface(Plugin):
         self._disp = scene.dispersed
         self._mu = max(f.mu for f in scene.fluids)
         self._gamma = 0.0 if self.gamma is None else self.gamma
+        if "surface_tension" in scene.plugin_names:
+            # that plugin reports the same capillary_number (mu_max |v|max / gamma) with
+            # the scene's own gamma: one owner per diagnostic
+            self._gamma = 0.0
 
     def _phase(self, state):
         """The fluid particles' positions and volumes, the dispersed phase's mask, its
@@ -191,7 +206,9 @@ class Interface(Plugin):
                                            f"direction of the major axis, {ax} component")
         out["drop_deformation"] = (dg.deformation(diam[0], diam[2]), "1",
                                    "(L - B) / (L + B), largest and smallest diameters")
-        out["pressure_jump"] = (dp, "Pa", "mean pressure inside minus outside the interface")
+        out["pressure_jump"] = (dp, "Pa", "mean pressure inside minus outside the interface "
+                                          "(NaN: no particle farther than band h from it on "
+                                          "a side)")
         for k, ax in enumerate("xyz"):
             out[f"drop_velocity_{ax}"] = (float(vmean[k]), "m s-1",
                                           f"mean velocity of the phase, {ax}")
@@ -201,11 +218,24 @@ class Interface(Plugin):
         if state.has("colour"):
             out["colour_volume"] = (dg.colour_area(vol, state["colour"][:nf]), "m3",
                                     "volume from the colour function, sum V C")
-        sph, surf, _ = dg.sphericity(x, inside, self.contour_smoothing * state.h, state.dx)
+        smoothing = self.contour_smoothing * state.h
+        r_eq = dg.equivalent_radius(v3, 3)
+        if not self._said_coarse and r_eq < COARSE_RADIUS * smoothing:
+            # the smoothed indicator's 0.5 isosurface shrinks (and vanishes) once the
+            # smoothing is a good part of the radius: say so once, not in every record
+            self._said_coarse = True
+            log.warning("interface: the dispersed phase's equivalent radius is %.2g dx, "
+                        "%.2g times the contour smoothing (%.2g h): its 0.5 isosurface lies "
+                        "well inside the interface, so interface_area reads low and "
+                        "sphericity may be NaN; resolve the drop with about %.0f dx or more",
+                        r_eq / state.dx, r_eq / smoothing, self.contour_smoothing,
+                        COARSE_RADIUS * smoothing / state.dx)
+        sph, surf, _ = dg.sphericity(x, inside, smoothing, state.dx)
         out["sphericity"] = (sph, "1", "surface of the sphere of equal volume over the "
                                        "interface's (0.5 isosurface of the phase indicator "
                                        "smoothed over contour_smoothing h)")
         out["interface_area"] = (surf, "m2", "area of the 0.5 isosurface of the phase "
-                                             "indicator")
+                                             "indicator smoothed over contour_smoothing h "
+                                             "(inside the interface by about (2 h)^2 / r)")
         out.update(self._pieces(state, nbrs, inside, vol, v3, "volume"))
         return out

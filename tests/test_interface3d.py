@@ -4,6 +4,7 @@ pressure jump; and that the 2D outputs are those of the 2D measures."""
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -161,7 +162,7 @@ def test_pressure_jump_sampling_in_3d():
     assert dg.equivalent_radius(math.pi * 0.5**2, 2) == pytest.approx(0.5)
 
 
-def test_interface_plugin_in_a_3d_drop_at_rest():
+def test_interface_plugin_in_a_3d_drop_at_rest(caplog):
     """The plugin in a small 3D Laplace drop (r = 6 dx, 6 steps): its 3D outputs, the
     volume the drop's particles', a sphere's shape (D < 0.02, sphericity above 0.99 at
     r = 6 dx), no motion of the centroid, one piece, and a pressure jump near the 3D
@@ -178,7 +179,9 @@ def test_interface_plugin_in_a_3d_drop_at_rest():
     sim = Simulation(sc, threads=1)
     for _ in range(6):
         sim.step()
-    d = sim.diagnostics()
+    with caplog.at_level(logging.WARNING, logger="sphframe"):
+        d = sim.diagnostics()
+    assert "equivalent radius" not in caplog.text          # r = 6 dx is resolved
     for k in Interface.keys_3d:
         assert k in d, k
     assert "drop_area" not in d and "circularity" not in d and "drop_angle" not in d
@@ -195,6 +198,22 @@ def test_interface_plugin_in_a_3d_drop_at_rest():
     assert d["largest_piece_fraction"] == pytest.approx(1.0, abs=1e-12)
     assert d["pressure_jump"] == pytest.approx(2 * gamma / r, rel=0.15)
     assert d["capillary_number"] < 0.01
+
+
+def test_a_drop_too_coarse_for_its_isosurface_is_said_once(caplog):
+    side = 0.04
+    sc = Scene(domain=Box(side, side, side), dx=side / 16,
+               fluids=[Fluid("bulk", rho=1000.0, mu=0.1),
+                       Fluid("drop", rho=1000.0, mu=0.1,
+                             region=Sphere((side / 2,) * 3, 3 * side / 16))],
+               physics=["viscosity", Interface()], boundaries=[Walls()], dt_max=1e-3)
+    sim = Simulation(sc, threads=1)
+    with caplog.at_level(logging.WARNING, logger="sphframe"):
+        d = sim.diagnostics()
+        sim.diagnostics()
+    assert caplog.text.count("equivalent radius is 3") == 1
+    assert "interface_area reads low" in caplog.text
+    assert d["interface_area"] < 0.8 * 4 * math.pi * (3 * side / 16) ** 2
 
 
 def test_2d_outputs_are_the_2d_measures():
