@@ -188,7 +188,7 @@ class Simulation:
         }
         out.update(self._scheme.diagnostics())
         budget = out["kinetic_energy"]
-        owner = dict.fromkeys(out, "the core")
+        owner = dict.fromkeys([*out, "energy_total"], "the core")
         fields = {self.state.specs[n].stored_as for n in self.saved_fields()}
         for who, d in call_each(self.pm, "sph_diagnostics", state=st, nbrs=nbrs):
             for k, val in (d or {}).items():

@@ -279,7 +279,7 @@ def test_a_hook_method_without_the_marker_is_refused(no_gravity_scene):
         no_gravity_scene(physics=[Forgot()])
 
 
-@pytest.mark.parametrize("key,by", [("kinetic_energy", "the core"),
+@pytest.mark.parametrize("key,by", [("kinetic_energy", "the core"), ("energy_total", "the core"),
                                     ("colour_like", "plugin 'first'"),
                                     ("velocity", "a saved field"), ("time", "the history")])
 def test_a_diagnostic_may_not_take_a_name_in_use(key, by, no_gravity_scene):

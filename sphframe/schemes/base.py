@@ -144,7 +144,8 @@ class Scheme:
         """Stop with the plugin whose ``sph_forces`` made the acceleration NaN or inf
         (each is called again, alone, into a scratch array: the run stops here and goes
         back to its last good step, so a second call changes nothing that is kept)."""
-        from ..guards import SimulationDiverged
+        from ..guards import SimulationDiverged, likely_cause
+        from ..registry import BUILTINS
 
         st = self.state
         bad = ~np.isfinite(acc).all(axis=1)
@@ -155,9 +156,6 @@ class Scheme:
             impl.function(**{a: given[a] for a in impl.argnames})
             if not np.isfinite(scratch).all():
                 culprits.append(impl.plugin_name)
-        from ..guards import likely_cause
-        from ..registry import BUILTINS
-
         who = (f"plugin {', '.join(repr(c) for c in culprits)} (sph_forces)" if culprits
                else "the forces together (no plugin alone)")
         if all(c in BUILTINS for c in culprits):
