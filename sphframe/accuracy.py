@@ -91,7 +91,31 @@ def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None,
         ds[name].attrs.setdefault("units", units)
         ds[name].attrs.setdefault("long_name", long_name)
     ds["value"].attrs.setdefault("long_name", f"the measured value of: {case.metric}")
-    for name in ds.data_vars:                      # the metrics' columns: named at least
+    # the per-metric columns of convergence_columns: what each one is, and the error's
+    # and orders' units (the values keep the metric's own, which the case does not state)
+    kinds = {"_reference": ("the reference value of", None),
+             "_error": ("the error against the reference of", "1"),
+             "_order": ("observed order of convergence, against the reference, of", "1"),
+             "_self_order": ("self-convergence order (three resolutions) of", "1"),
+             "_richardson": ("Richardson estimate of the converged value of", None)}
+    for m in metrics:
+        if m in ds:
+            ds[m].attrs.setdefault("long_name", f"metric {m} (the case's measure)")
+        for suffix, (text, units) in kinds.items():
+            if m + suffix in ds:
+                ds[m + suffix].attrs.setdefault("long_name", f"{text} metric {m}")
+                if units is not None:
+                    ds[m + suffix].attrs.setdefault("units", units)
+    known = {"cfl": ("1", "Courant number of the run"),
+             "sane": ("1", "1 if the run's sanity checks held (finite values, volume kept)"),
+             "steady": ("1", "1 if the metric was steady over the last records"),
+             "passed": ("1", "1 if the verdict was a pass (cases with a reference)"),
+             "tolerance": ("1", "the validation table's tolerance on rel_error")}
+    for name, (units, long_name) in known.items():
+        if name in ds:
+            ds[name].attrs.setdefault("units", units)
+            ds[name].attrs.setdefault("long_name", long_name)
+    for name in ds.data_vars:                      # the case's extra columns: named at least
         ds[name].attrs.setdefault("long_name", name.replace("_", " "))
     ds.to_netcdf(f"{prefix}.nc")
     out = {"rows": rows, "png": None, "metrics": metrics}
