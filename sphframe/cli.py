@@ -390,31 +390,27 @@ def build_parser():
     return p
 
 
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the run is, so that it unwinds as Ctrl-C does: the history
-    is consolidated and marked ``interrupted``."""
-
-
-def _terminate(signum, frame):
-    raise Terminated
-
-
 def main(argv=None) -> int:
     import signal
     import threading
 
     from .guards import SimulationDiverged
+    from .interrupt import handler
 
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    signals = (signal.SIGINT, signal.SIGTERM)
+    previous = [signal.signal(s, handler) for s in signals] if main_thread else None
     try:
         return _main(argv, SimulationDiverged)
     finally:
         if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+            for s, h in zip(signals, previous, strict=True):
+                signal.signal(s, h)
 
 
 def _main(argv, SimulationDiverged) -> int:
+    from .interrupt import Terminated
+
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
@@ -434,12 +430,18 @@ def _main(argv, SimulationDiverged) -> int:
     except (ValueError, OSError, ImportError) as exc:
         print(f"sphframe: error: {exc}", file=sys.stderr)
         return 2
-    except Terminated:
+    except Terminated:                      # from sphframe.interrupt
         print("sphframe: terminated (SIGTERM)", file=sys.stderr)
         return 143
     except KeyboardInterrupt:
         print("sphframe: interrupted", file=sys.stderr)
         return 130
+    except SystemError as exc:
+        # a second Ctrl-C that lands inside a numba kernel comes back wrapped
+        if isinstance(exc.__context__, KeyboardInterrupt):
+            print("sphframe: interrupted", file=sys.stderr)
+            return 143 if isinstance(exc.__context__, Terminated) else 130
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from .guards import SimulationDiverged, check_state
+from .interrupt import stepping
 from .poisson import SolveFailed
 
 log = logging.getLogger("sphframe")
@@ -298,7 +299,8 @@ class Runner:
             for next_out in schedule:
                 while st.t < next_out * (1 - 1e-12):
                     try:
-                        self.step(next_out)
+                        with stepping():        # Ctrl-C waits for the step's end
+                            self.step(next_out)
                     except SimulationDiverged as exc:
                         log.info("run stopped: %s", exc)      # the exception carries it
                         # the state is the last good step: keep it in full (unless

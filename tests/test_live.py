@@ -351,3 +351,43 @@ def test_a_reader_that_polls_reads_each_record_file_once(tmp_path, monkeypatch):
         np.testing.assert_array_equal(ds.step.values, [0, 1, 2])
     assert sorted(reads) == [0, 1, 2]
     w.close()
+
+
+def test_ctrl_c_during_a_step_stops_after_it(monkeypatch):
+    """A signal during a step is raised when the step ends (not inside a numba kernel,
+    where it came back as a SystemError); a second one, or one outside a step, at once."""
+    from sphframe import interrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        with interrupt.stepping():
+            interrupt.handler(signal.SIGINT, None)      # noted, not raised here
+            done = True
+    assert done and interrupt._pending is None
+    with pytest.raises(interrupt.Terminated):
+        with interrupt.stepping():
+            interrupt.handler(signal.SIGTERM, None)
+    with pytest.raises(KeyboardInterrupt):
+        with interrupt.stepping():
+            interrupt.handler(signal.SIGINT, None)
+            interrupt.handler(signal.SIGINT, None)      # the second: at once
+    with pytest.raises(KeyboardInterrupt):
+        interrupt.handler(signal.SIGINT, None)          # outside a step: at once
+    assert interrupt._steps == 0 and interrupt._pending is None
+
+
+def test_ctrl_c_in_a_cli_run_exits_130_and_keeps_the_records(tmp_path):
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    for k in range(2):            # the signal lands at different places of a step
+        path = tmp_path / f"l{k}.nc"
+        proc = subprocess.Popen([sys.executable, "-m", "sphframe", "run", "laplace", "--nx",
+                                 "40", "--out", str(path), "--quiet", "--threads", "1"],
+                                env=env, stderr=subprocess.PIPE)
+        try:
+            wait_for(lambda p=path: p.exists() and record_count(p) >= 2, proc)
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(timeout=60) == 130, proc.stderr.read().decode()
+        finally:
+            proc.kill()
+        err = proc.stderr.read().decode()
+        assert "interrupted" in err and "Traceback" not in err
+        assert open_history(path).attrs["run_status"] == "interrupted"

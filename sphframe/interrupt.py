@@ -1,0 +1,51 @@
+"""Ctrl-C and SIGTERM on the command line: a run stops between two steps.
+
+A ``KeyboardInterrupt`` raised by Python's own SIGINT handler lands wherever the
+interpreter is, often inside a numba kernel or a callback into Python from one (the
+pressure solve's), which numba then reports as a ``SystemError`` with the interrupt as
+its context. The command line therefore installs :func:`handler` for SIGINT and SIGTERM:
+while a step is running (:func:`stepping`), the first signal is noted and raised when the
+step has ended, as ``KeyboardInterrupt`` (Ctrl-C) or :class:`Terminated` (SIGTERM); a
+second one, or one outside a step, is raised at once. The library itself installs no
+handler: from Python, Ctrl-C behaves as Python's default does.
+"""
+
+from __future__ import annotations
+
+import signal
+from contextlib import contextmanager
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (what a batch scheduler sends at its time limit), raised where Ctrl-C's
+    interrupt would be, so that a run unwinds the same way: its history is consolidated
+    and marked ``interrupted``."""
+
+
+_steps = 0            # steps running (nested: a step inside a start-up step)
+_pending = None       # the exception of a signal that came during a step
+
+
+def handler(signum, frame):
+    """The signal handler of the command line (see the module docstring)."""
+    global _pending
+    exc = Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+    if _steps > 0 and _pending is None:
+        _pending = exc
+        return
+    _pending = None
+    raise exc
+
+
+@contextmanager
+def stepping():
+    """Mark a step: a signal that arrives during it is raised when it ends."""
+    global _steps, _pending
+    _steps += 1
+    try:
+        yield
+    finally:
+        _steps -= 1
+    if _steps == 0 and _pending is not None:
+        exc, _pending = _pending, None
+        raise exc
