@@ -1,7 +1,13 @@
 """``gravity``: a uniform body force (any vector), ``f = rho g``.
 
 Energy budget: the diagnostic ``gravitational_energy`` is ``-sum_i m_i g . x_i`` (J m-1
-in 2D, J in 3D, ``m_i = rho_i V_i``), zero at the origin."""
+in 2D, J in 3D, ``m_i = rho_i V_i``), zero at the origin. Along a periodic axis a position
+is no potential (it wraps at the seam, and a flow driven through the axis gains energy
+without end): there the term is minus the work the force has done, ``W = sum_i int m_i
+g_p . v_i dt`` over the periodic components ``g_p``, accumulated per particle at the end
+of every step in the saved field ``gravity_work`` (declared only for such a scene), so
+that a restart continues it and the budget ``energy_total`` stays closed (a Poiseuille
+channel: the force's work equals the viscous dissipation once the flow is steady)."""
 
 from __future__ import annotations
 
@@ -9,9 +15,11 @@ import math
 
 import numpy as np
 
+from sphframe.geometry import SIDE_AXIS
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_number
+from sphframe.state import FieldSpec
 
 
 class Gravity(Plugin):
@@ -51,9 +59,33 @@ class Gravity(Plugin):
     def params(self):
         return {"g": self.g.tolist(), "units": "m s-2"}
 
+    def _periodic_part(self, scene):
+        """The components of ``g`` along the scene's periodic axes (the rest zero)."""
+        axes = {SIDE_AXIS[s][0] for s, kind in scene.side_kinds.items() if kind == "periodic"}
+        return np.array([c if k in axes else 0.0 for k, c in enumerate(self.g)])
+
     @hookimpl
-    def sph_configure(self, state):
+    def sph_declare_fields(self, scene):
+        if not np.any(self._periodic_part(scene)):
+            return []
+        return [FieldSpec("gravity_work", (), units=extensive_unit("J", scene.dim),
+                          saved=True, owner=self.name,
+                          long_name="work of gravity along the periodic axes on the particle, "
+                                    "int m g_p . v dt")]
+
+    @hookimpl
+    def sph_configure(self, scene, state):
         self._h = state.h
+        self._g_per = self._periodic_part(scene)
+        self._g_pot = self.g - self._g_per          # the components with a potential
+        self._work = state.has("gravity_work")
+
+    @hookimpl
+    def sph_after_step(self, state):
+        if self._work:
+            nf = state.n_fluid
+            m = state.rho[:nf] * state.vol[:nf]
+            state["gravity_work"][:nf] += state.dt * m * (state.v[:nf] @ self._g_per)
 
     @hookimpl
     def sph_forces(self, acc):
@@ -63,9 +95,12 @@ class Gravity(Plugin):
     def sph_diagnostics(self, state):
         nf = state.n_fluid
         m = state.rho[:nf] * state.vol[:nf]
-        return {"gravitational_energy": (float(-(m * (state.x[:nf] @ self.g)).sum()),
-                                         extensive_unit("J", state.dim),
-                                         "potential energy in the body force, -sum m g.x")}
+        e = float(-(m * (state.x[:nf] @ self._g_pot)).sum())
+        what = "potential energy in the body force, -sum m g.x"
+        if self._work:
+            e -= float(state["gravity_work"][:nf].sum())
+            what += " (along periodic axes: minus the force's work)"
+        return {"gravitational_energy": (e, extensive_unit("J", state.dim), what)}
 
     @hookimpl
     def sph_dt_limit(self):

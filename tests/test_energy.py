@@ -73,3 +73,20 @@ def test_restart_continues_the_dissipation(tmp_path):
     ds = Simulation(scene()).restart(part).run(0.2, 0.1, out=part)
     assert ds["viscous_dissipation"].values[-1] == pytest.approx(
         full["viscous_dissipation"].values[-1], rel=1e-9)
+
+
+def test_gravity_through_a_periodic_axis_counts_its_work(tmp_path):
+    """Poiseuille flow is driven by a body force along the periodic x: a position there is
+    no potential, so the budget takes the force's work instead. It closes (energy_total
+    stays near zero while the dissipation grows past the kinetic energy), and a restart
+    continues the work from the history."""
+    sc = cases.get("poiseuille").scene(12)
+    sim = Simulation(sc, threads=1)
+    ds = sim.run(0.6, 0.2, out=tmp_path / "p.nc")
+    diss = float(ds.viscous_dissipation[-1])
+    assert diss > 2 * float(ds.kinetic_energy[-1]) > 0
+    assert np.all(np.abs(ds.energy_total.values) < 0.01 * diss)
+    sim2 = Simulation(cases.get("poiseuille").scene(12), threads=1).restart(tmp_path / "p.nc")
+    ds2 = sim2.run(0.8, 0.2, out=tmp_path / "p.nc")
+    assert ds2.gravitational_energy[-1] < ds.gravitational_energy[-1]   # the work goes on
+    assert np.all(np.abs(ds2.energy_total.values) < 0.01 * float(ds2.viscous_dissipation[-1]))
