@@ -56,6 +56,12 @@ def taylor_green_long():
 
 
 if __name__ == "__main__":
+    import argparse
+
+    argparse.ArgumentParser(description="Drift and runtime of the hard cases of "
+                                        "tests/test_hard.py (Laplace drop at density ratio "
+                                        "1000, Taylor-Green at Re 1000 for 3000 steps), on "
+                                        "one thread; takes no options.").parse_args()
     numba.set_num_threads(1)
     laplace_1000_100()
     taylor_green_long()

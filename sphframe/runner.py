@@ -310,7 +310,7 @@ class Runner:
                         writer.set_attr("stopped", str(exc))
                         raise exc.with_history(out) from None
                     steps += 1
-                    if steps == 1:
+                    if steps == 1 and (max_steps is None or max_steps > LONG_RUN_STEPS):
                         _say_long_run(st, t_end)
                     bar.update(st)
                     if max_steps is not None and steps >= max_steps:

@@ -103,14 +103,33 @@ def test_a_plugin_time_step_limit_of_zero_or_less_is_named():
 def test_a_run_of_more_than_ten_million_steps_is_announced(caplog, tmp_path):
     import logging
 
-    from sphframe import cases
+    from sphframe import Plugin, cases, hookimpl
 
-    sim = Simulation(cases.get("couette").scene(16))
-    with caplog.at_level(logging.WARNING, logger="sphframe"):
-        sim.run(t_end=1e6, output_every=1e6, out=tmp_path / "long.nc", max_steps=2)
+    class Enough(Exception):
+        pass
+
+    class StopAtTwo(Plugin):                # the user who reads the warning and stops
+        name = "stop_at_two"
+
+        @hookimpl
+        def sph_after_step(self, state):
+            if state.step == 2:
+                raise Enough
+
+    sc = cases.get("couette").scene(16)
+    sim = Simulation(Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
+                                                          "boundaries", "dt_max")},
+                              "physics": [*sc.physics, StopAtTwo()]}))
+    with caplog.at_level(logging.WARNING, logger="sphframe"), pytest.raises(Enough):
+        sim.run(t_end=1e6, output_every=1e6, out=tmp_path / "long.nc")
     said = [r.getMessage() for r in caplog.records if "steps; check" in r.getMessage()]
     assert len(said) == 1 and "reaching t = 1e+06 s takes about" in said[0]
     caplog.clear()
+    # a run told to stop after a few steps does not take that long: nothing to say
+    with caplog.at_level(logging.WARNING, logger="sphframe"):
+        Simulation(cases.get("couette").scene(16)).run(t_end=1e6, output_every=1e6,
+                                                       out=tmp_path / "capped.nc", max_steps=2)
+    assert not [r for r in caplog.records if "steps; check" in r.getMessage()]
     sim2 = Simulation(cases.get("couette").scene(16))
     with caplog.at_level(logging.WARNING, logger="sphframe"):
         sim2.run(t_end=0.01, out=tmp_path / "short.nc")
