@@ -8,7 +8,8 @@ given by its scheduler address, so the same call runs on many nodes unchanged.
 
 Every case writes its own history next to the sweep file (``<stem>-runs/``); the sweep
 gathers their scalar diagnostics into one :class:`xarray.Dataset` with one dimension per
-swept parameter and ``time``, on a common output grid (NaN where a case has no record),
+swept parameter and ``time``, on a common output grid (a case's values interpolated
+linearly between its records, NaN outside them; ``recorded`` marks its own record times),
 plus per case its ``status`` (``ok``, ``diverged`` or ``failed``), ``error``, wall time,
 particle and step counts and history path. A case that fails is recorded with its error and
 the others go on. ``sphframe sweep CASE --param S=0.5,2,5 ...`` is the command line twin.
@@ -143,6 +144,16 @@ def _on_grid(t, tc, vc):
     return out
 
 
+def _recorded(t, tc):
+    """1 at the grid times ``t`` that match a record time of ``tc``, else 0."""
+    if tc is None or len(tc) == 0:
+        return np.zeros(t.shape, dtype=np.int8)
+    tol = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
+    k = np.clip(np.searchsorted(tc, t), 1, len(tc) - 1) if len(tc) > 1 else np.zeros(t.shape, int)
+    near = np.minimum(np.abs(t - np.asarray(tc)[k]), np.abs(t - np.asarray(tc)[k - 1]))
+    return (near <= tol).astype(np.int8)
+
+
 def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> xr.Dataset:
     """One dataset (one dimension per swept parameter, and ``time``) from the task results."""
     names = list(params)
@@ -158,9 +169,11 @@ def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> x
     wall = np.full(shape, np.nan)
     npart = np.zeros(shape, dtype=np.int64)
     nstep = np.zeros(shape, dtype=np.int64)
+    recorded = np.zeros(shape + (t.size,), dtype=np.int8)
     for idx in np.ndindex(*shape) if shape else [()]:
         key = tuple(_label(params[n][i]) for n, i in zip(names, idx))
         r = index[key]
+        recorded[idx] = _recorded(t, r["time"])
         status[idx], error[idx], hist[idx] = r["status"], r["error"], r["history"]
         wall[idx], npart[idx], nstep[idx] = r["wall_s"], r["n_particles"], r["n_steps"]
         for k in scalars:
@@ -180,6 +193,11 @@ def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> x
     ds["wall_s"] = (dims, wall, {"units": "s", "long_name": "wall-clock time of the case"})
     ds["n_particles"] = (dims, npart, {"long_name": "fluid particles"})
     ds["n_steps"] = (dims, nstep, {"long_name": "time steps taken"})
+    ds["recorded"] = (dims + ("time",), recorded,
+                      {"units": "1", "long_name": "1 where the case has a record at this time; "
+                                                  "0 where its values are interpolated "
+                                                  "linearly between its records (or NaN "
+                                                  "outside them)"})
     if reference is not None:
         for k, v in reference["scalars"].items():
             u, ln = reference["units"].get(k, ("", k))

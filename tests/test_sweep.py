@@ -143,3 +143,21 @@ def test_a_sweep_without_a_drop_draws_no_empty_figures(tmp_path):
     run_sweep("taylor-green", {"re": [50.0]}, out=tmp_path / "tg.nc", nx=16, t_end=0.02,
               synchronous=True, plots=True)
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_the_gathered_grid_marks_each_cases_own_records():
+    from sphframe.sweep import gather
+
+    def result(v, times):
+        return {"point": {"v": v}, "status": "ok", "error": "", "history": "", "wall_s": 1.0,
+                "n_particles": 10, "n_steps": 5, "time": np.array(times),
+                "grid": times, "scalars": {"q": np.array(times) * 10}, "units": {}}
+
+    rs = [result(1.0, [0.0, 0.2, 0.4]), result(2.0, [0.0, 0.1, 0.3])]
+    ds = gather("laplace", {"v": [1.0, 2.0]}, rs)
+    np.testing.assert_allclose(ds.time.values, [0.0, 0.1, 0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(ds.recorded.values, [[1, 0, 1, 0, 1], [1, 1, 0, 1, 0]])
+    # interpolated between a case's records, NaN past its last
+    np.testing.assert_allclose(ds.q.values[0], [0, 1, 2, 3, 4])
+    np.testing.assert_allclose(ds.q.values[1][:4], [0, 1, 2, 3])
+    assert np.isnan(ds.q.values[1][4])
