@@ -257,3 +257,10 @@ def test_shifting_velocity_correction_keeps_taylor_green_accurate():
     plain = c.validate(30).rel_error
     corrected = c.validate(30, shifting=Shifting(correct_velocity=True)).rel_error
     assert corrected < 1.1 * plain and corrected < 0.035
+
+
+def test_laplace_refuses_a_resolution_whose_pressure_jump_cannot_be_sampled():
+    # at nx = 20 (r = 5 dx) no particle lies farther than 3h inside the drop: every
+    # record's pressure jump was NaN and the verdict null, with no reason given
+    with pytest.raises(ValueError, match=r"case laplace: nx = 20 is out of range \[24, "):
+        cases.get("laplace").run(20)

@@ -106,6 +106,8 @@ class EHDDrop(Case):
                    "against Feng's 2D theory")
     metric = "steady deformation D_N = (A - B)/(A + B)"
     default_nx = 96
+    #: (at nx = 24 in the default 16 r box, r = 1.5 dx: the drop's core holds no particle
+    #: and its field, drop_field, is not measured, NaN in the result)
     min_nx = 24
     resolutions = (64, 96, 128)
     #: the single case ``sphframe accuracy ehd-drop`` runs at each resolution
@@ -176,7 +178,8 @@ class EHDDrop(Case):
             "max_D_N_drift": drift, "sign_ok": sign_ok, "D_N_drift": drift,
             "deformation_drift": float(drift * abs(d)),
             "circulation": circ, "circulation_ok": circ_ok,
-            "drop_field": float(ds["drop_field"].values[0]),
+            "drop_field": (float(ds["drop_field"].values[0]) if "drop_field" in ds
+                           else float("nan")),
             "drop_field_theory": self.field_theory(m),
             **self.size_checks(ds, scene),
         }

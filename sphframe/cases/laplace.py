@@ -75,7 +75,9 @@ class Laplace(Case):
     description = "Young-Laplace drop (paper 5.1): pressure jump against gamma / r"
     metric = "pressure jump dp (Pa)"
     default_nx = 40
-    min_nx = 20
+    #: the pressure jump samples inside r - 3h, which must hold particles: r = nx dx / 4
+    #: > 4.8 dx (at nx = 20 the jump is NaN at every record)
+    min_nx = 24
     resolutions = (40, 60, 100, 140)
     params = {"rho_ratio": Param(lo=1e-3, hi=1e4, help="bulk density / drop density"),
               "mu_ratio": Param(lo=1e-3, hi=1e4, help="bulk viscosity / drop viscosity"),
