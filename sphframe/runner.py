@@ -231,6 +231,19 @@ class Runner:
                                    f"from this one's; restart needs the scene that wrote it "
                                    f"(the same case, nx and parameters)")
             stored = {name: st.specs[name].stored_as for name in self.sim.saved_fields()}
+            absent = [name for name, var in stored.items() if var not in ds]
+            needed = [n for n in absent if st.specs[n].owner in ("core", self.scheme.name)]
+            if needed:
+                # the step's own state (positions, velocities, a scheme's history of
+                # accelerations and pressures) cannot be rebuilt: a restart would start
+                # the scheme cold and drift from the run it continues
+                raise HistoryError(
+                    f"{path!r} lacks {', '.join(stored[n] for n in needed)}, the state the "
+                    f"{self.scheme.name} scheme continues from (a history written before it "
+                    f"was saved, or by another layout); it cannot be restarted exactly")
+            if absent:
+                log.warning("restart from %s: the history has no %s; those fields start from "
+                            "their initial values", path, ", ".join(stored[n] for n in absent))
             last = {name: ds[var].isel(time=-1).values for name, var in stored.items()
                     if var in ds}
             t, step = float(ds["time"].values[-1]), int(ds["step"].values[-1])

@@ -73,3 +73,21 @@ def test_two_phase_ehd_restart_matches_and_keeps_phases(tmp_path):
                                                     abs=1e-9)
     dx = np.abs(ds.position.values[-1] - full.position.values[-1]).max()
     assert dx < 1e-9 * 0.08
+
+
+@pytest.mark.parametrize("drop,match", [
+    ("total_acceleration", "lacks total_acceleration, the state the ipc2 scheme continues"),
+    ("step", "cannot restart this scene"), ("dt", "cannot restart this scene")])
+def test_a_history_without_what_the_step_needs_is_refused_in_one_line(drop, match, tmp_path):
+    """A history of another layout (an ipc2 run written before the scheme saved its state,
+    or without the step counter) cannot continue exactly: refused, not started cold."""
+    import xarray as xr
+
+    sc = cases.get("taylor-green").scene(16)
+    full = tmp_path / "full.nc"
+    Simulation(sc, threads=1, scheme="ipc2").run(0.02, 0.01, out=full)
+    with xr.open_dataset(full) as ds:
+        ds.load().drop_vars(drop).to_netcdf(tmp_path / "cut.nc")
+    with pytest.raises(HistoryError, match=match):
+        Simulation(cases.get("taylor-green").scene(16), threads=1,
+                   scheme="ipc2").restart(tmp_path / "cut.nc")
