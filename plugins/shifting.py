@@ -167,14 +167,23 @@ class Shifting(Plugin):
     name = "shifting"
     dimensions = (2, 3)
 
-    def __init__(self, kind="xu", alpha=0.05, A=2.0, max_fraction=0.2, correct_velocity=False,
+    def __init__(self, kind="xu", alpha=None, A=None, max_fraction=0.2, correct_velocity=False,
                  interface="free"):
         self.correct_velocity = check_flag("shifting", "correct_velocity", correct_velocity)
         if kind not in ("xu", "fickian"):
             raise ValueError(f"shifting: kind must be 'xu' or 'fickian', got {kind!r}")
+        # each kind has its own coefficient: the other one, given, would be ignored
+        if kind == "fickian" and alpha is not None:
+            raise ValueError("shifting: alpha is the coefficient of kind='xu'; kind='fickian' "
+                             "takes A (default 2)")
+        if kind == "xu" and A is not None:
+            raise ValueError("shifting: A is the coefficient of kind='fickian'; kind='xu' takes "
+                             "alpha (default 0.05)")
         self.kind = kind
-        self.alpha = check_number("shifting", "alpha", alpha, lo=0.0, hi=0.5, lo_open=True)
-        self.A = check_number("shifting", "A", A, lo=0.0, hi=10.0, lo_open=True)
+        self.alpha = check_number("shifting", "alpha", 0.05 if alpha is None else alpha, lo=0.0,
+                                  hi=0.5, lo_open=True)
+        self.A = check_number("shifting", "A", 2.0 if A is None else A, lo=0.0, hi=10.0,
+                              lo_open=True)
         self.max_fraction = check_number("shifting", "max_fraction", max_fraction, lo=0.0,
                                          hi=1.0, lo_open=True)
         if interface not in INTERFACE_MODES:
