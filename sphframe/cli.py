@@ -177,10 +177,25 @@ def validate_all(threads=None, json_lines=False, names=None, out=None, scheme=No
     return status
 
 
+def _writable(*paths) -> None:
+    """Refuse, before any run, output files that could not be written at the end of a
+    study (a missing or read-only folder, a directory in the file's place)."""
+    for path in paths:
+        folder = os.path.dirname(os.path.abspath(path))
+        if not os.path.isdir(folder):
+            raise ValueError(f"--out: the folder of {path} ({folder}) does not exist")
+        if os.path.isdir(path):
+            raise ValueError(f"--out: {path} is a directory, not a file")
+        if not os.access(folder, os.W_OK) or (os.path.exists(path)
+                                               and not os.access(path, os.W_OK)):
+            raise ValueError(f"--out: {path} cannot be written (no permission in {folder})")
+
+
 def cmd_accuracy(args):
     c = _case(args.case)
     nxs = args.nx or list(c.resolutions)
     prefix = args.out or f"accuracy-{args.case}"
+    _writable(*(prefix + ext for ext in (".csv", ".nc", ".png")))
     if args.scheme or args.cfl or args.time_levels:
         from .compare import compare_schemes
 
@@ -231,6 +246,7 @@ def cmd_export(args):
 def cmd_sweep(args):
     from .sweep import parse_values, run_sweep
 
+    _writable(args.out)
     grid = {}
     for item in args.param or ():
         key, sep, val = item.partition("=")

@@ -265,8 +265,9 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
     if known is not None:
         bad = sorted((set(params) | set(fixed or {}) | set(reference or {})) - known)
         if bad:
+            takes = ", ".join(sorted(known)) or "no parameters (nothing to sweep)"
             raise ValueError(f"sweep: case {case} has no parameter {', '.join(bad)}; it "
-                             f"takes {', '.join(sorted(known))}")
+                             f"takes {takes}")
     workers = int(workers)
     if workers < 1:
         raise ValueError(f"sweep: workers = {workers} must be >= 1")

@@ -137,3 +137,16 @@ def test_param_values_true_and_false_in_any_case():
     assert _params(["shifting=False", "field=TRUE", "re=50", "extra_physics=[\"gravity\"]",
                     "mean=path"]) == {"shifting": False, "field": True, "re": 50,
                                       "extra_physics": ["gravity"], "mean": "path"}
+
+
+@pytest.mark.parametrize("command,out", [
+    (["accuracy", "couette", "--nx", "10", "14"], "d"),
+    (["sweep", "poiseuille", "--param", "force=4,8", "--synchronous"], "d.nc")])
+def test_a_study_refuses_an_output_it_could_not_write_before_running(command, out, tmp_path,
+                                                                     capsys):
+    (tmp_path / "d.csv").mkdir()
+    (tmp_path / "d.nc").mkdir()
+    assert main([*command, "--out", str(tmp_path / out), "--threads", "1"]) == 2
+    assert "is a directory" in capsys.readouterr().err
+    assert main([*command, "--out", str(tmp_path / "missing" / "x"), "--threads", "1"]) == 2
+    assert "does not exist" in capsys.readouterr().err
