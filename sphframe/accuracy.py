@@ -8,6 +8,7 @@ import numpy as np
 import xarray as xr
 
 from .convergence import convergence_columns
+from .provenance import study_attrs
 
 
 def warm_up(case, nx, threads, params, schemes=(None,)) -> None:
@@ -79,7 +80,8 @@ def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None,
          for c in ["n_particles", "n_steps", "wall_s", "us_per_particle_step", "value",
                    "rel_error", "order", *conv, *extra]},
         coords={"nx": np.array([d["nx"] for d in rows])},
-        attrs={"case": case.name, "metric": case.metric, "Conventions": "CF-1.8"})
+        attrs={"case": case.name, "metric": case.metric, "Conventions": "CF-1.8",
+               **study_attrs()})
     ds["wall_s"].attrs.update(units="s", long_name="wall-clock time of the run")
     ds["rel_error"].attrs.update(units="1", long_name=case.metric)
     ds["nx"].attrs.update(units="1", long_name="resolution: the case's nx (particles across)")

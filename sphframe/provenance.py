@@ -126,3 +126,13 @@ def history_attrs(sim=None) -> dict:
             v = json.dumps(v, sort_keys=True)
         out[k] = v
     return out
+
+
+def study_attrs() -> dict:
+    """The provenance of a study file (``accuracy``, ``sweep``) that gathers many runs:
+    :func:`history_attrs` without the one run's scheme and threads (each run's history,
+    and the study's table, carry those)."""
+    out = history_attrs(None)
+    for key in ("scheme", "threads"):
+        out.pop(key, None)
+    return out

@@ -207,6 +207,9 @@ def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> x
                         reference_status=reference["status"],
                         reference_error=reference["error"],
                         reference_history=reference["history"])
+    from .provenance import study_attrs
+
+    ds.attrs.update(study_attrs())
     ds.attrs.update(Conventions="CF-1.8", title=f"sphframe sweep of case '{case_name}'",
                     case=case_name, swept=" ".join(names),
                     fixed_params=json.dumps(fixed or {}),

@@ -155,6 +155,7 @@ def test_the_gathered_grid_marks_each_cases_own_records():
 
     rs = [result(1.0, [0.0, 0.2, 0.4]), result(2.0, [0.0, 0.1, 0.3])]
     ds = gather("laplace", {"v": [1.0, 2.0]}, rs)
+    assert ds.attrs["sphframe_version"] == sphframe.__version__ and "git_commit" in ds.attrs
     np.testing.assert_allclose(ds.time.values, [0.0, 0.1, 0.2, 0.3, 0.4])
     np.testing.assert_array_equal(ds.recorded.values, [[1, 0, 1, 0, 1], [1, 1, 0, 1, 0]])
     # interpolated between a case's records, NaN past its last
