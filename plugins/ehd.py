@@ -374,12 +374,18 @@ class EHD(Plugin):
                                "equator to the poles)")
         grad_v = op.gradient(state, nbrs, state.v, self._grad_v, over="all")[inside]
         if dim == 2:
-            # circulation of the top-right quadrant of the drop (negative: clockwise)
+            # circulation of the drop's quadrant on the +axis side of the field and the +
+            # side of the other axis, oriented as e_rho x e_axis (the 3D measure below):
+            # with the field along y that is the top-right quadrant, > 0 counter-clockwise;
+            # with the field along x the same pattern turned by 90 degrees reads the same
             omega = grad_v[:, 1, 0] - grad_v[:, 0, 1]
-            quad = (d[:, 0] > 0) & (d[:, 1] > 0)
-            out["quadrant_circulation"] = (float((omega[quad] * w[quad]).sum()), "m2 s-1",
-                                           "sum of V omega over the drop's top-right "
-                                           "quadrant (> 0 counter-clockwise)")
+            quad = (d[:, ax] > 0) & (d[:, 1 - ax] > 0)
+            sense = 1.0 if ax == 1 else -1.0
+            out["quadrant_circulation"] = (float(sense * (omega[quad] * w[quad]).sum()),
+                                           "m2 s-1",
+                                           "sum of V omega (e_rho x e_field) over the drop's "
+                                           "quadrant on the + side of both axes (field along "
+                                           "y: the top-right one, > 0 counter-clockwise)")
             return out
         # 3D: the azimuthal vorticity omega . (e_rho x e_axis) over the half of the drop
         # on the +axis side; in a meridional plane it is the 2D quadrant's omega (with

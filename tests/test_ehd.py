@@ -281,3 +281,27 @@ def test_force_over_a_planar_interface_is_the_maxwell_stress_jump(eps):
 def test_force_kind_is_checked():
     with pytest.raises(ValueError, match="force must be 'stress'"):
         EHD(potential={"bottom": 0.0, "top": 1.0}, force="maxwell")
+
+
+def test_the_circulation_reads_the_same_whichever_wall_pair_holds_the_electrodes():
+    """The same drop with the field along y (bottom/top electrodes) and along x
+    (left/right): the quadrant circulation is measured in the field's frame, so both read
+    the same sign and size (it flipped sign with the field along x)."""
+    from sphframe import Scene
+    from sphframe.cases.ehd_drop import ehd_drop_scene
+    from sphframe.plugins import EHD
+
+    sc = ehd_drop_scene(24, S=0.5, R=3.0, ca_e=0.2, box_over_r=8.0)
+    ehd = next(p for p in sc.physics if isinstance(p, EHD))
+    v = ehd.potential["top"]
+    turned = EHD(potential={"left": 0.0, "right": v}, mean=ehd.mean)
+    sc2 = Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids", "boundaries",
+                                                   "name", "meta", "dt_max")},
+                   "physics": [turned if p is ehd else p for p in sc.physics]})
+    circ = []
+    for s in (sc, sc2):
+        sim = Simulation(s, threads=1)
+        for _ in range(15):
+            sim.step()
+        circ.append(sim.diagnostics()["quadrant_circulation"])
+    assert circ[0] != 0.0 and circ[1] == pytest.approx(circ[0], rel=0.05)
