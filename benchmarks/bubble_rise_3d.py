@@ -48,7 +48,7 @@ def figure(histories, out):
 def main(argv=None):
     from sphframe.history import open_history
 
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--nx", type=int, nargs="*", default=[])
     ap.add_argument("--histories", nargs="*", default=[])
     ap.add_argument("--out", default="docs/bubble-rise-3d.png")

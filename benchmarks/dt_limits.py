@@ -137,7 +137,7 @@ def compare(name, rows):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--case", nargs="+", default=list(CASES), choices=list(CASES))
     p.add_argument("--scale", nargs="+", type=float, default=[0.5, 1.0, 1.5])
     a = p.parse_args(argv)

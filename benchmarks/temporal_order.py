@@ -95,7 +95,7 @@ def orders(errs, dts):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--case", default="taylor-green", choices=sorted(CASES))
     p.add_argument("--scheme", nargs="+", default=["balanced", "ipc2"])
     p.add_argument("--nx", type=int, default=None, help="resolution (default the case's)")
