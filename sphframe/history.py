@@ -198,6 +198,12 @@ def _define_records(ds, sim, fields, n):
         var.units = spec.units
         var.long_name = spec.long_name or name
         var.coordinates = "phase spatial_label" if "spatial" in comp else "phase"
+        if name == "p":
+            # the pressure is fixed up to a constant: say which
+            side = sim.scene.pressure_reference
+            var.comment = (f"gauge: zero mean over the fluid particles within dx of the "
+                           f"{side} side" if side is not None else
+                           "gauge: zero volume-weighted mean over the fluid")
 
 
 def _component_dims(shape, dim) -> tuple:

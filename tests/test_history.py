@@ -58,6 +58,8 @@ def test_dimensions_and_coordinates(run, opener):
         assert "standard_name" not in ds.time.attrs and "axis" not in ds.time.attrs
         assert list(ds.spatial_label.values) == ["x", "y"] and "spatial" not in ds.variables
         assert ds.velocity.spatial_label.dims == ("spatial",)
+        assert ds.pressure.attrs["comment"] == ("gauge: zero volume-weighted mean over the "
+                                                "fluid")
         np.testing.assert_array_equal(ds.particle.values, np.arange(100))
         assert "phase" in ds.coords and ds.phase.dims == ("particle",)
         assert ds.position.dims == ("time", "particle", "spatial")
