@@ -16,7 +16,7 @@ from sphframe.cli import main
 def history(tmp_path_factory):
     d = tmp_path_factory.mktemp("hist")
     path = d / "drop.nc"
-    assert main(["run", "laplace", "--nx", "20", "--t-end", "0.02", "--out", str(path),
+    assert main(["run", "laplace", "--nx", "24", "--t-end", "0.02", "--out", str(path),
                  "--quiet"]) == 0
     return path
 
