@@ -78,11 +78,11 @@ class Gravity(Plugin):
         self._h = state.h
         self._g_per = self._periodic_part(scene)
         self._g_pot = self.g - self._g_per          # the components with a potential
-        self._work = state.has("gravity_work")
+        self._has_work = state.has("gravity_work")
 
     @hookimpl
     def sph_after_step(self, state):
-        if self._work:
+        if self._has_work:
             nf = state.n_fluid
             m = state.rho[:nf] * state.vol[:nf]
             state["gravity_work"][:nf] += state.dt * m * (state.v[:nf] @ self._g_per)
@@ -97,7 +97,7 @@ class Gravity(Plugin):
         m = state.rho[:nf] * state.vol[:nf]
         e = float(-(m * (state.x[:nf] @ self._g_pot)).sum())
         what = "potential energy in the body force, -sum m g.x"
-        if self._work:
+        if self._has_work:
             e -= float(state["gravity_work"][:nf].sum())
             what += " (along periodic axes: minus the force's work)"
         return {"gravitational_energy": (e, extensive_unit("J", state.dim), what)}

@@ -410,21 +410,21 @@ def main(argv=None) -> int:
     import signal
     import threading
 
-    from .guards import SimulationDiverged
     from .interrupt import handler
 
     main_thread = threading.current_thread() is threading.main_thread()
     signals = (signal.SIGINT, signal.SIGTERM)
     previous = [signal.signal(s, handler) for s in signals] if main_thread else None
     try:
-        return _main(argv, SimulationDiverged)
+        return _main(argv)
     finally:
         if main_thread:
             for s, h in zip(signals, previous, strict=True):
                 signal.signal(s, h)
 
 
-def _main(argv, SimulationDiverged) -> int:
+def _main(argv) -> int:
+    from .guards import SimulationDiverged
     from .interrupt import Terminated
 
     parser = build_parser()

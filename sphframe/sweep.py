@@ -132,13 +132,18 @@ def common_time_grid(results) -> np.ndarray:
     return t
 
 
+def _grid_tol(t):
+    """How close a record time must be to a grid time to be that time (round-off)."""
+    return 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
+
+
 def _on_grid(t, tc, vc):
     """Values of a record series ``(tc, vc)`` at the grid times ``t``: exact where a record
     matches, linear between records, NaN outside the recorded span."""
     out = np.full(t.shape, np.nan)
     if tc is None or len(tc) == 0:
         return out
-    tol = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
+    tol = _grid_tol(t)
     sel = (t >= tc[0] - tol) & (t <= tc[-1] + tol)
     out[sel] = np.interp(t[sel], tc, vc)
     return out
@@ -148,10 +153,8 @@ def _recorded(t, tc):
     """1 at the grid times ``t`` that match a record time of ``tc``, else 0."""
     if tc is None or len(tc) == 0:
         return np.zeros(t.shape, dtype=np.int8)
-    tol = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
-    k = np.clip(np.searchsorted(tc, t), 1, len(tc) - 1) if len(tc) > 1 else np.zeros(t.shape, int)
-    near = np.minimum(np.abs(t - np.asarray(tc)[k]), np.abs(t - np.asarray(tc)[k - 1]))
-    return (near <= tol).astype(np.int8)
+    gap = np.abs(t[:, None] - np.asarray(tc)[None, :]).min(axis=1)
+    return (gap <= _grid_tol(t)).astype(np.int8)
 
 
 def gather(case_name, params, results, nx=None, fixed=None, reference=None) -> xr.Dataset:

@@ -135,7 +135,8 @@ class Scheme:
         acc = st.acc[: st.n_fluid]
         acc[:] = 0.0
         self.hook.sph_forces(state=st, nbrs=nb, acc=acc)
-        if not np.isfinite(acc).all():
+        # the sum is NaN or inf if any entry is (and needs no array of its own)
+        if not math.isfinite(float(acc.sum())):
             self._non_finite_force(nb, acc)
         sw.lap("forces")
         return acc
@@ -149,6 +150,8 @@ class Scheme:
 
         st = self.state
         bad = ~np.isfinite(acc).all(axis=1)
+        if not bad.any():
+            return                      # finite entries whose sum overflowed: the guards judge
         culprits = []
         for impl in reversed(self.hook.sph_forces.get_hookimpls()):
             scratch = np.zeros_like(acc)
