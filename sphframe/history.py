@@ -420,12 +420,25 @@ def _copy_var(dst, name, v, dims=None):
     return out
 
 
-def consolidate(path, attrs=None) -> None:
+def consolidate(path, attrs=None, force=False) -> None:
     """Copy the base and the record files of the history at ``path`` into one netCDF file
     (under a temporary name, then renamed over ``path``), set the global ``attrs``, and
     remove the records folder. The writer does this when its run ends; after a kill -9 it
-    can be called by hand (``open_history`` reads either form)."""
+    can be called by hand (``open_history`` reads either form), and the history is then
+    marked ``run_status = "gone"`` (unless ``attrs`` says otherwise). A history whose run
+    is still writing it, or may be (written on another host: :func:`run_state` cannot
+    tell), is refused with a :class:`HistoryError` unless ``force``: removing the records
+    folder under a live writer would lose its later records."""
     path = os.fspath(path)
+    attrs = dict(attrs or {})
+    if "run_status" not in attrs and os.path.isdir(records_dir(path)):
+        state = run_state(path)
+        if state == RUNNING and not force:
+            raise HistoryError(
+                f"consolidate: {path!r} is still being written (or its writer runs on "
+                f"another host); wait for the run to end, or pass force=True if it is "
+                f"known to be dead")
+        attrs["run_status"] = GONE          # its writer died (or is taken to be dead)
     base, times, files = _parts_of(path)
     views = _views(path)
 
@@ -456,7 +469,7 @@ def consolidate(path, attrs=None) -> None:
                     out.set_auto_maskandscale(False)
                     out[k] = v[0]
             k += 1
-        for key, val in (attrs or {}).items():
+        for key, val in attrs.items():
             dst.setncattr(key, val)
         if files:
             stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -3,7 +3,8 @@
 ``run_sweep("couette-drop", {"S": [0.5, 2, 5], "R": [0.2, 0.5, 2, 5]})`` runs one
 simulation per point of the parameter grid (the cartesian product), each an independent
 task on a dask cluster: a :class:`distributed.LocalCluster` on this machine by default
-(``workers`` processes, one thread each, ``NUMBA_NUM_THREADS=1``), or an existing cluster
+(``workers`` processes, one task each, each case on ``threads`` numba threads), or an
+existing cluster
 given by its scheduler address, so the same call runs on many nodes unchanged.
 
 Every case writes its own history next to the sweep file (``<stem>-runs/``); the sweep
@@ -230,9 +231,13 @@ def _client(scheduler, workers):
         logging.getLogger("distributed").setLevel(logging.WARNING)
     if scheduler:
         return Client(scheduler), None
+    # no NUMBA_NUM_THREADS here: a spawned worker imports numba (through the parent's main
+    # module) before the nanny sets the variables, numba then sees it change at its next
+    # compilation and refuses the new thread count, so on an empty numba cache every case
+    # failed; each case sets its own count (Simulation(threads=...))
     cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
                            dashboard_address=":0", silence_logs=logging.WARNING,
-                           env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+                           env={"OMP_NUM_THREADS": "1"})
     return Client(cluster), cluster
 
 
@@ -309,8 +314,8 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
         from distributed import as_completed
 
         client, cluster = _client(scheduler, workers)
+        futs = {}
         try:
-            futs = {}
             for p, path in jobs + ([ref_job] if ref_job else []):
                 f = client.submit(run_case, case, p, fixed, nx, t_end, path, threads, scheme,
                                   pure=False, key=f"{case}-{case_tag(p)}-{os.getpid()}-"
@@ -330,10 +335,19 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
                     ref = r
                 else:
                     results.append(r)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        except BaseException:
+            # an interrupt (Ctrl-C, SIGTERM) or a lost scheduler: the workers go down with
+            # the cluster, and a case they were running leaves its base and record files
+            # with no writer; consolidate those, marked interrupted, so nothing written is
+            # lost and each reads (and restarts) as one file. (The nannies' warnings that
+            # they kill a busy worker say what was asked for: not shown.)
+            logging.getLogger("distributed.nanny").setLevel(logging.ERROR)
+            _shut(client, cluster)
+            settle_interrupted([path for _, path in futs.values()])
+            raise
+        client.close()
+        if cluster is not None:
+            cluster.close()
     ds = gather(case, params, results, nx=nx, fixed=fixed, reference=ref)
     ds.attrs["wall_s"] = time.perf_counter() - t0
     ds.attrs["runs_dir"] = os.path.abspath(run_dir)
@@ -347,6 +361,49 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
         if files:
             say("wrote " + ", ".join(files))
     return ds
+
+
+def _shut(client, cluster) -> None:
+    """Close ``client`` and ``cluster`` after an interrupt, whatever their shutdown raises
+    (the coroutines of a worker killed mid-task come back cancelled), so that the
+    interrupt, not a CancelledError from the shutdown, is what the caller sees."""
+    import asyncio
+
+    for close in (client.close, None if cluster is None else cluster.close):
+        if close is None:
+            continue
+        try:
+            close()
+        except (Exception, asyncio.CancelledError) as exc:
+            log.debug("sweep: shutting the cluster down: %r", exc)
+
+
+def settle_interrupted(paths, wait=10.0) -> list[str]:
+    """Consolidate, marked ``interrupted``, each history in ``paths`` whose writer has
+    gone (a sweep's worker killed with its cluster); a writer still alive is given up to
+    ``wait`` seconds to go, then left alone with a warning. Returns the paths settled."""
+    from .history import GONE, INTERRUPTED, RUNNING, consolidate, records_dir, run_state
+
+    settled = []
+    for path in paths:
+        if not os.path.isdir(records_dir(path)):
+            continue
+        t0 = time.monotonic()
+        state = run_state(path)
+        while state == RUNNING and time.monotonic() - t0 < wait:
+            time.sleep(0.1)
+            state = run_state(path) if os.path.isdir(records_dir(path)) else None
+        if state == GONE:
+            try:
+                consolidate(path, {"run_status": INTERRUPTED})
+                settled.append(path)
+            except (OSError, ValueError) as exc:
+                log.warning("sweep: could not consolidate %s (%s); its records stay", path,
+                            exc)
+        elif state == RUNNING:
+            log.warning("sweep: %s is still being written by a worker; its records stay "
+                        "until that run ends", path)
+    return settled
 
 
 def _summary(case, r) -> str:

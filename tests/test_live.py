@@ -126,6 +126,40 @@ def test_kill_9_leaves_every_written_record_and_restart_appends(tmp_path, capsys
     np.testing.assert_allclose(out.pace_record_time.values[:-2], ds.time.values)
 
 
+def test_consolidate_by_hand_refuses_a_live_run_and_marks_a_dead_one(tmp_path):
+    from sphframe.history import consolidate
+    from sphframe.sweep import settle_interrupted
+
+    path = tmp_path / "h.nc"
+    proc = start_run(path, 200, 0.2)
+    try:
+        wait_for(lambda: path.exists() and record_count(path) >= 3, proc)
+        # the writer is alive: removing its records folder would lose its later records
+        with pytest.raises(HistoryError, match="still being written"):
+            consolidate(path)
+        assert settle_interrupted([str(path)], wait=0.2) == []      # left alone, too
+        assert os.path.isdir(records_dir(path))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        proc.kill()
+    n = len([f for f in os.listdir(records_dir(path)) if f.startswith("r")])
+    other = tmp_path / "copy.nc"
+    import shutil
+
+    shutil.copy(path, other)
+    shutil.copytree(records_dir(path), records_dir(other))
+    # by hand: one file, every record, marked gone (its writer died)
+    consolidate(path)
+    assert not os.path.exists(records_dir(path)) and run_state(path) == "gone"
+    ds = open_history(path, load=True)
+    assert check_whole(ds) == n and ds.attrs["run_status"] == "gone"
+    # a sweep's worker killed with its cluster: settled as interrupted
+    assert settle_interrupted([str(other)]) == [str(other)]
+    assert run_state(other) == "interrupted"
+    assert open_history(other, load=True).sizes["time"] == n
+
+
 def test_watch_without_display_writes_a_png_per_record_and_ends_with_the_run(
         tmp_path, capsys, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)

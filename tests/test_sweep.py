@@ -162,3 +162,40 @@ def test_the_gathered_grid_marks_each_cases_own_records():
     np.testing.assert_allclose(ds.q.values[0], [0, 1, 2, 3, 4])
     np.testing.assert_allclose(ds.q.values[1][:4], [0, 1, 2, 3])
     assert np.isnan(ds.q.values[1][4])
+
+
+WORKER_PROBE = """
+import sphframe.cli  # as the console script's main module does: the spawned worker imports it
+
+def task():
+    import numba
+    from numba.core import config
+    numba.get_num_threads()           # the thread pool is launched
+    config.reload_config()            # what numba does at every compilation
+    return config.NUMBA_NUM_THREADS
+
+if __name__ == "__main__":
+    from sphframe.sweep import _client
+    client, cluster = _client(None, 1)
+    try:
+        print("threads", client.submit(task).result())
+    finally:
+        client.close()
+        cluster.close()
+"""
+
+
+def test_local_cluster_workers_compile_after_their_threads_started(tmp_path):
+    """A spawned worker imports numba before the nanny sets its environment; a
+    NUMBA_NUM_THREADS set there made numba refuse its next compilation once the threads
+    ran (on an empty numba cache every case of a CLI sweep failed with 'Cannot set
+    NUMBA_NUM_THREADS to a different value')."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "probe.py"
+    script.write_text(WORKER_PROBE)
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=300, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "threads" in res.stdout, res.stderr[-2000:]
