@@ -77,6 +77,23 @@ def cmd_list(args):
     return 0
 
 
+def _plugin_spec(text):
+    """A ``--plugin`` value: a plugin's name, or the JSON ``["name", {"parameter": value}]``."""
+    text = text.strip()
+    if not text.startswith("["):
+        return text
+    try:
+        spec = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"--plugin {text!r} is not valid JSON ({exc}); give a name, or "
+                         f"'[\"name\", {{\"parameter\": value}}]'") from None
+    if not (isinstance(spec, list) and len(spec) == 2 and isinstance(spec[0], str)
+            and isinstance(spec[1], dict)):
+        raise ValueError(f"--plugin {text!r}: give a name, or '[\"name\", {{\"parameter\": "
+                         f"value}}]'")
+    return spec
+
+
 def cmd_run(args):
     c = _case(args.case)
     params = _case_params(args)
@@ -86,11 +103,13 @@ def cmd_run(args):
         raise ValueError(f"run: --out {out} is not the history being restarted, "
                          f"{args.restart}: a restart appends to it (omit --out, or copy "
                          f"the history to {out} and restart from the copy)")
+    plugins = [_plugin_spec(text) for text in args.plugin or ()]
     first_step, t0 = _last_record(args.restart) if args.restart else (0, None)
     sim, ds, wall = c.run(nx, t_end=args.t_end, out=out,
                           progress=False if args.quiet else None, threads=args.threads,
                           restart=args.restart, scheme=args.scheme, cfl=args.cfl,
-                          dt_fixed=args.dt_fixed, dt_scale=args.dt_scale, **params)
+                          dt_fixed=args.dt_fixed, dt_scale=args.dt_scale, plugins=plugins,
+                          **params)
     st = sim.state
     steps = st.step - first_step           # this run's steps, not those before a restart
     since = "" if t0 is None else f" from t = {t0:.6g} s"
@@ -314,6 +333,9 @@ def build_parser():
     s.add_argument("--restart", default=None, metavar="HISTORY",
                    help="continue from the last record of this history (same case, nx and "
                         "parameters) and append to it")
+    s.add_argument("--plugin", action="append", metavar="SPEC",
+                   help="more physics for the case's scene (repeatable): an installed "
+                        "plugin's name, or '[\"name\", {\"parameter\": value}]' (JSON)")
     s.set_defaults(func=cmd_run)
 
     s = sub.add_parser("validate", help="run a case and print its verdict as JSON lines; "

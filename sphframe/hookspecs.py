@@ -60,13 +60,15 @@ def sph_sides(scene):
     """Return ``{side: kind}`` for the sides of the domain this boundary plugin claims:
     ``"wall"`` (boundary particles behind the side, where fields take the conditions of
     ``sph_boundary_conditions``) or ``"periodic"``. Every side of the domain
-    (``left``, ``right``, ``bottom``, ``top``) must be claimed by exactly one plugin; the
-    scene fails at construction otherwise. The claims are ``scene.side_kinds``."""
+    (``left``, ``right``, ``bottom``, ``top``, and in 3D ``back`` (z-) and ``front`` (z+))
+    must be claimed by exactly one plugin; the scene fails at construction otherwise. The
+    claims are ``scene.side_kinds``."""
 
 
 @hookspec(firstresult=True)
 def sph_space(scene):
-    """Return ``{"period": (px, py)}`` giving periodic lengths (0 for open axes).
+    """Return ``{"period": (px, py)}`` in 2D, ``(px, py, pz)`` in 3D: the periodic length
+    of each axis (0 for an open axis).
     Exactly one party answers; the core's default (no periodic axis) runs last."""
 
 
@@ -177,6 +179,20 @@ def sph_reordered(state, perm):
     ``perm[i]`` held (the core permutes the fields). Carry over whatever the plugin keeps
     in particle order outside its fields (an :class:`~sphframe.operators.EllipticSolver`:
     ``reordered(perm)``)."""
+
+
+@hookspec
+def sph_restarted(state, record):
+    """The run continues from a history (``Simulation.restart``, ``--restart``): every
+    saved field holds the values of the history's last record (restored after this
+    scene's construction, which configured the plugins and ran ``sph_auxiliary`` on the
+    initial fields, and after the ``sph_reordered`` calls that put the particles in order),
+    and ``state.t``, ``state.step`` are its time and step. ``record``: that record's
+    scalars, ``{name: float}`` (the core's and every plugin's diagnostics as written).
+    Called once, before the first step: rebuild here whatever the plugin keeps outside its
+    saved fields, and resume a running sum (a ``<term>_dissipation`` continues from
+    ``record["<term>_dissipation"]``; a sum kept in a saved per-particle field needs
+    nothing)."""
 
 
 # ---- output ---------------------------------------------------------------------------

@@ -171,7 +171,7 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
 
     ``coef``: per-pair ``c_ij`` (:func:`pair_mean`; None: 1). ``bc``: the field's
     boundary condition (``state.boundary(name)``; None: every wall pair drops out, zero
-    flux). ``norm``: ``"trace"`` (``4 / tr a_i``, needs ``moment_trace``), ``"eq9"``
+    flux). ``norm``: ``"trace"`` (``2d / tr a_i``, needs ``moment_trace``), ``"eq9"``
     (needs ``moment_trace``) or ``"pair"`` (2). ``divide``: per-particle values the result
     is divided by (e.g. ``rho`` or ``rho c_p``). ``floor``: the least distance to a wall
     plane in the mirror, in units of ``dx`` (1/2 keeps an explicit diffusion's stiffness

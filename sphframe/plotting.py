@@ -84,7 +84,8 @@ def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour
     if field not in (None, "phase") and field not in per_particle:
         raise ValueError(f"plot: no field '{field}' among the particle fields of the history: "
                          f"{per_particle}")
-    vectors = [v for v in per_particle if "spatial" in ds[v].dims]
+    # vectors of the space (a tensor's rows or a fixed-size vector are no arrows)
+    vectors = [v for v in per_particle if ds[v].dims[-1] == "spatial" and ds[v].ndim == 3]
     if arrows and arrows not in vectors:
         raise ValueError(f"plot: arrows = '{arrows}' is not a saved vector field; vector "
                          f"fields: {vectors}")
@@ -99,7 +100,9 @@ def snapshot(ds, k, field=None, ax=None, streamlines=False, arrows=None, contour
         label = "phase"
     else:
         v = ds[field].values[k]
-        if v.ndim == 2:
+        if v.ndim >= 2:
+            # a vector by its length, a tensor by its Frobenius norm
+            v = v.reshape(v.shape[0], -1)
             v = np.hypot(v[:, 0], v[:, 1]) if v.shape[1] == 2 else np.sqrt((v * v).sum(1))
             label = f"|{field}|"
         else:

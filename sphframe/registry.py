@@ -129,8 +129,39 @@ def _construct(name, factory):
     return factory()
 
 
+def _configured(name, kwargs):
+    """The plugin ``name`` built with ``kwargs`` (a ``(name, {parameter: value})`` entry,
+    the form a JSON list on the command line can give); a parameter it does not take is a
+    ValueError naming the plugin and what it takes."""
+    import inspect
+
+    factory = _load_factory(name)
+    if not callable(factory):
+        raise ValueError(f"plugin {name!r} is an object, not a class: it takes no parameters "
+                         f"(give it by name alone)")
+    try:
+        sig = inspect.signature(factory)
+        sig.bind(**kwargs)
+    except TypeError as exc:
+        takes = ", ".join(p.name for p in sig.parameters.values()
+                          if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD))
+        raise ValueError(f"plugin {name!r} cannot take {sorted(kwargs)} ({exc}); it takes "
+                         f"{takes or 'no parameters'}") from None
+    except ValueError:
+        pass                                      # no signature to check: let it decide
+    plugin = factory(**kwargs)
+    if not _is_plugin(plugin):
+        raise ValueError(f"plugin {name!r} gave {plugin!r}, which is not a plugin (an object "
+                         f"with @hookimpl sph_* methods)")
+    return plugin
+
+
 def resolve(spec):
-    """Turn a scene entry (a name, a plugin class or a plugin instance) into an instance."""
+    """Turn a scene entry (a name, a ``(name, {parameter: value})`` pair, a plugin class
+    or a plugin instance) into an instance."""
+    if (isinstance(spec, (tuple, list)) and len(spec) == 2 and isinstance(spec[0], str)
+            and isinstance(spec[1], dict)):
+        return _configured(spec[0], spec[1])
     if isinstance(spec, str):
         factory = _load_factory(spec)
         plugin = _construct(spec, factory) if callable(factory) else factory
@@ -143,8 +174,8 @@ def resolve(spec):
     if spec is None:
         raise ValueError("None is not a plugin; remove it from the scene's lists")
     if not _is_plugin(spec):
-        raise ValueError(f"{spec!r} is not a plugin (a name, a plugin class or an object "
-                         f"with @hookimpl sph_* methods)")
+        raise ValueError(f"{spec!r} is not a plugin (a name, a [name, {{parameters}}] pair, a "
+                         f"plugin class or an object with @hookimpl sph_* methods)")
     return spec
 
 

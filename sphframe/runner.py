@@ -99,7 +99,7 @@ def _scene_differences(attrs, sim) -> list[str]:
             keys = sorted(set(theirs) | set(mine))
             out += [k for k in keys if theirs.get(k) != mine.get(k)]
         elif attr == "plugins":
-            out += [f"plugins {k!r}" for k in _plugin_differences(theirs, mine, sim)]
+            out += [f"plugin {k}" for k in _plugin_differences(theirs, mine, sim)]
         else:
             keys = sorted(set(theirs) | set(mine))
             out += [f"{attr} {k!r}" for k in keys if theirs.get(k) != mine.get(k)]
@@ -125,7 +125,8 @@ def _plugin_differences(theirs, mine, sim) -> list[str]:
             # it is known to only read the state
             plugin = here.get(k)
             if plugin is None or acts_on_state(plugin):
-                out.append(k)
+                out.append(f"{k!r} (other settings)" if k in theirs else
+                           f"{k!r} (in this scene, not in the history's)")
             continue
         plugin = plugin_class(k)                    # only in the history
         if plugin is None:
@@ -133,7 +134,7 @@ def _plugin_differences(theirs, mine, sim) -> list[str]:
                 "restart: the history's plugin %r is not in this scene and not known here; "
                 "continuing without it", k)
         elif acts_on_state(plugin):
-            out.append(k)
+            out.append(f"{k!r} (in the history's scene, not in this one)")
     return out
 
 
@@ -246,6 +247,9 @@ class Runner:
                             "their initial values", path, ", ".join(stored[n] for n in absent))
             last = {name: ds[var].isel(time=-1).values for name, var in stored.items()
                     if var in ds}
+            # the last record's scalars, for the plugins' sph_restarted
+            record = {name: float(var.values[-1]) for name, var in ds.data_vars.items()
+                      if var.dims == ("time",) and var.dtype.kind in "fiub"}
             t, step = float(ds["time"].values[-1]), int(ds["step"].values[-1])
             dt = float(ds["dt"].values[-1])
         except (KeyError, ValueError, IndexError) as exc:
@@ -269,6 +273,7 @@ class Runner:
         self.model.sort()
         self.scheme.invalidate()
         self.scheme.prime()
+        self.model.hook.sph_restarted(state=st, record=record)
         self.resumed_from = os.path.abspath(os.fspath(path))
 
     # ---- the run ----------------------------------------------------------------------
@@ -301,6 +306,7 @@ class Runner:
         self.model.set_threads()
         bar = _Progress(t_end, progress)
         steps = 0
+        ended = kept = False        # the run reached its end; its temporary history is named
         try:
             t0 = time.perf_counter()
             if not append:
@@ -321,6 +327,7 @@ class Runner:
                         if st.step != written:
                             writer.write(sim.diagnostics())
                         writer.set_attr("stopped", str(exc))
+                        kept = True                 # the diagnosis names the history
                         raise exc.with_history(out) from None
                     steps += 1
                     if steps == 1 and (max_steps is None or max_steps > LONG_RUN_STEPS):
@@ -334,9 +341,18 @@ class Runner:
                 timers["output"] += time.perf_counter() - t0
                 if max_steps is not None and steps >= max_steps:
                     break
+            ended = True
         finally:
             bar.close()
             writer.close()
+            if tmp is not None and not (ended or kept):
+                # a run without a history file of its own that failed: a temporary with no
+                # step in it goes; one with steps is the run so far, and is named
+                if steps == 0:
+                    _remove_history(tmp)
+                else:
+                    log.warning("the run ended early; its %d steps so far are in %s", steps,
+                                tmp)
         log.info("reached t = %g s in %d steps%s", st.t, steps,
                  "" if tmp is not None else f"; history in {out}")
         ds = open_history(out).load()
@@ -344,6 +360,19 @@ class Runner:
         if tmp is not None:
             os.unlink(tmp)
         return ds
+
+
+def _remove_history(path) -> None:
+    """Remove a history file and any records folder beside it."""
+    import shutil
+
+    from .history import records_dir
+
+    shutil.rmtree(records_dir(path), ignore_errors=True)
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 #: a run whose first step says it needs more steps than this is announced

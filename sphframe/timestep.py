@@ -27,6 +27,29 @@ class NoLimit(ValueError):
     """No time-step limit applies (a fluid at rest with no forces and no ``dt_max``)."""
 
 
+def limit_mistake(lim) -> str:
+    """What is wrong with a plugin's ``sph_dt_limit`` result ``lim`` ("" if nothing)."""
+    if lim is None:
+        return ""
+    if not (isinstance(lim, (tuple, list)) and len(lim) in (2, 3)):
+        return (f"returned {lim!r}; a limit is (dt, reason) or (dt, reason, hint), or None "
+                f"for none")
+    dt, reason = lim[0], lim[1]
+    if dt is not None:
+        try:
+            if isinstance(dt, (str, bytes)):
+                raise TypeError
+            dt = float(dt)
+        except (TypeError, ValueError):
+            return f"returned dt = {lim[0]!r} for {reason!r}; a limit's dt is a number of seconds"
+    if dt is not None and dt <= 0.0:
+        # a finite limit of zero or less is a plugin's bug (None or inf: no limit; NaN, from
+        # a state gone bad, is left to the guards, which say why)
+        return (f"returned dt = {dt!r} s for {reason!r}; a limit must be a positive number "
+                f"of seconds, or None for none")
+    return ""
+
+
 def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0):
     """Return ``(dt, reason, hint)``.
 
@@ -50,16 +73,10 @@ def choose_dt(state, cfl: float, plugin_limits, dt_max=None, acc=None, scale=1.0
     for lim in plugin_limits:
         if lim is None:
             continue
-        if not (isinstance(lim, (tuple, list)) and len(lim) in (2, 3)):
-            raise ValueError(f"sph_dt_limit: a plugin returned {lim!r}; a limit is (dt, reason) "
-                             f"or (dt, reason, hint), or None for none")
+        bad = limit_mistake(lim)
+        if bad:
+            raise ValueError(f"sph_dt_limit: a plugin {bad}")
         dt, reason, *hint = lim
-        if dt is not None and dt <= 0.0:
-            # a finite limit of zero or less is a plugin's bug (None or inf: no limit; NaN,
-            # from a state gone bad, is left to the guards, which say why)
-            raise ValueError(f"sph_dt_limit: a plugin returned dt = {dt!r} s for "
-                             f"{reason!r}; a limit must be a positive number of seconds, or "
-                             f"None for none")
         if dt is not None and dt > 0.0:
             cands.append((float(dt), str(reason), str(hint[0]) if hint else ""))
     if scale != 1.0:

@@ -167,3 +167,16 @@ def brute_force():
 @pytest.fixture
 def pairs_of():
     return csr_pairs
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _temporary_histories_in_the_session_folder(tmp_path_factory):
+    """A run without ``out=`` writes its history to a temporary file, and one stopped by a
+    guard keeps it (its diagnosis names the file): put those in the session's folder, not
+    in /tmp, where a suite run left some 200 of them."""
+    import tempfile
+
+    old = tempfile.tempdir
+    tempfile.tempdir = str(tmp_path_factory.mktemp("tmp"))
+    yield
+    tempfile.tempdir = old

@@ -377,7 +377,8 @@ def test_cli_restart_with_another_case_is_refused(couette_history, tmp_path, cap
 
 
 @pytest.mark.parametrize("change, named", [
-    (lambda sc: {"physics": [*sc.physics, "gravity"]}, "plugins 'gravity'"),
+    (lambda sc: {"physics": [*sc.physics, "gravity"]},
+     r"plugin 'gravity' \(in this scene, not in the history's\)"),
     (lambda sc: {"fluids": [dataclasses.replace(sc.fluids[0], mu=2 * sc.fluids[0].mu)]},
      "fluids"),
 ])
@@ -410,7 +411,8 @@ def test_restart_may_add_a_plugin_that_only_reads(couette_history):
     sc = cases.get("couette").scene(16)
     sim = Simulation(dataclasses.replace(sc, physics=[*sc.physics, Reader()]))
     assert sim.restart(couette_history).state.t > 0.0
-    with pytest.raises(HistoryError, match="plugins 'push' differs"):
+    with pytest.raises(HistoryError, match=r"plugin 'push' \(in this scene, not in the "
+                                           r"history's\) differs"):
         Simulation(dataclasses.replace(sc, physics=[*sc.physics, Push()])).restart(
             couette_history)
 
@@ -528,3 +530,13 @@ def test_range_text_is_open_at_an_infinite_end():
     assert _range_text(None, 5.0, False) == "(-inf, 5]"
     assert _range_text(0.0, None, False) == "[0, inf)"
     assert _range_text(0.0, 1.0, True) == "(0, 1]"
+
+
+def test_restart_without_a_plugin_of_the_history_names_the_side(tmp_path):
+    sc = cases.get("couette").scene(16)
+    path = tmp_path / "g.nc"
+    Simulation(dataclasses.replace(sc, physics=[*sc.physics, "gravity"])).run(
+        0.005, 0.005, out=path)
+    with pytest.raises(HistoryError, match=r"plugin 'gravity' \(in the history's scene, "
+                                           r"not in this one\) differs"):
+        Simulation(sc).restart(path)

@@ -150,3 +150,24 @@ def test_a_study_refuses_an_output_it_could_not_write_before_running(command, ou
     assert "is a directory" in capsys.readouterr().err
     assert main([*command, "--out", str(tmp_path / "missing" / "x"), "--threads", "1"]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_run_adds_a_configured_plugin_and_names_a_wrong_parameter(tmp_path, capsys):
+    """--plugin takes a name or JSON ["name", {parameters}] (a third-party plugin with
+    parameters runs in any case from the command line); a parameter the plugin does not
+    take is one line naming it and what it takes."""
+    from sphframe import open_history
+
+    out = tmp_path / "a.nc"
+    assert main(["run", "couette", "--nx", "16", "--t-end", "0.005", "--quiet", "--out",
+                 str(out), "--plugin", '["gravity", {"g": [0.0, -2.0]}]']) == 0
+    with open_history(out) as ds:
+        assert json.loads(ds.attrs["plugins"])["gravity"]["g"] == [0.0, -2.0]
+    capsys.readouterr()
+    assert main(["run", "couette", "--nx", "16", "--t-end", "0.005", "--quiet", "--out",
+                 str(tmp_path / "b.nc"), "--plugin", '["gravity", {"gee": 1}]']) == 2
+    err = capsys.readouterr().err
+    assert "plugin 'gravity' cannot take ['gee']" in err and "it takes g" in err
+    assert err.count("\n") == 1
+    assert main(["run", "couette", "--nx", "16", "--quiet", "--plugin", "[gravity]"]) == 2
+    assert "is not valid JSON" in capsys.readouterr().err

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -79,25 +81,6 @@ def test_fixed_step_above_the_stability_limit_is_said_once(caplog):
         assert sim.state.dt == pytest.approx(sc.dt_fixed)
         if said:
             assert "viscosity" in msgs[0] and "times the stability limit" in msgs[0]
-
-
-def test_a_plugin_time_step_limit_of_zero_or_less_is_named():
-    from sphframe import Plugin, cases, hookimpl
-
-    class Broken(Plugin):
-        name = "broken"
-
-        @hookimpl
-        def sph_dt_limit(self, state, nbrs):
-            return (-1.0, "broken limit")
-
-    sc = cases.get("couette").scene(16)
-    sim = Simulation(Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
-                                                          "boundaries", "dt_max")},
-                              "physics": [*sc.physics, Broken()]}))
-    with pytest.raises(ValueError, match=r"sph_dt_limit: a plugin returned dt = -1.0 s for "
-                                         r"'broken limit'; a limit must be a positive"):
-        sim.step()
 
 
 def test_a_run_of_more_than_ten_million_steps_is_announced(caplog, tmp_path):
@@ -187,24 +170,37 @@ def test_a_stop_right_after_a_record_keeps_the_times_increasing(tmp_path):
 
 
 @pytest.mark.parametrize("fixed", [False, True])
-def test_a_time_step_limit_of_the_wrong_form_is_named(fixed):
+@pytest.mark.parametrize("bad, says", [(0.1, r"returned 0.1; a limit is \(dt, reason\)"),
+                                       ((-1.0, "x"), r"returned dt = -1.0 s for 'x'; a limit "
+                                                     r"must be a positive"),
+                                       (("0.1", "x"), r"returned dt = '0.1' for 'x'; a "
+                                                      r"limit's dt is a number")])
+def test_a_time_step_limit_of_the_wrong_form_is_refused_at_construction(fixed, bad, says):
+    """At construction (each plugin's limit is asked once on the initial state), naming
+    the plugin; and at a later step, where a limit goes wrong then."""
     from sphframe import Plugin, cases, hookimpl
 
     class Bare(Plugin):
         name = "bare"
 
+        def __init__(self, after=-1):
+            self.after = after
+
         @hookimpl
-        def sph_dt_limit(self, state, nbrs):
-            return 0.1                              # not (dt, reason)
+        def sph_dt_limit(self, state):              # a hookimpl may take fewer arguments
+            return bad if state.step > self.after else None
 
     sc = cases.get("couette").scene(16)
-    sim = Simulation(Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
-                                                          "boundaries", "dt_max")},
-                              "physics": [*sc.physics, Bare()],
-                              "dt_fixed": 1e-3 if fixed else None}))
-    with pytest.raises(ValueError, match=r"sph_dt_limit: a plugin returned 0.1; a limit is "
-                                         r"\(dt, reason\)"):
-        sim.step()
+    fields = {f: getattr(sc, f) for f in ("domain", "dx", "fluids", "boundaries", "dt_max")}
+    fields["dt_fixed"] = 1e-3 if fixed else None
+    with pytest.raises(ValueError, match=r"plugin 'bare': sph_dt_limit " + says):
+        Simulation(Scene(**fields, physics=[*sc.physics, Bare()]))
+    sim = Simulation(Scene(**fields, physics=[*sc.physics, Bare(after=1)]))
+    sim.step()
+    sim.step()
+    if not fixed:                                   # a fixed step asks the limits once
+        with pytest.raises(ValueError, match=r"plugin 'bare': sph_dt_limit " + says):
+            sim.step()
 
 
 def test_a_plugin_force_gone_nan_is_named():
@@ -222,3 +218,27 @@ def test_a_step_cut_to_the_output_time_keeps_its_limit_in_the_diagnosis():
         Simulation(sc, threads=1).run(0.05, output_every=0.01)
     assert "time step limited by dt_max, shortened to the output time" in str(e.value)
     assert "lower dt_max" in e.value.suggestion
+
+
+def test_a_run_without_a_file_that_fails_at_its_start_leaves_no_temporary(tmp_path):
+    """A run without ``out=`` refused at its first record (a plugin's diagnostic clashes
+    with the core's) removes its temporary history; a guard stop keeps its file, named."""
+    import glob
+    import tempfile
+
+    from sphframe import Plugin, cases, hookimpl
+
+    class Clash(Plugin):
+        name = "clash"
+
+        @hookimpl
+        def sph_diagnostics(self, state):
+            return {"kinetic_energy": 1.0}
+
+    sc = cases.get("couette").scene(16)
+    before = set(glob.glob(os.path.join(tempfile.gettempdir(), "sphframe-*.nc")))
+    with pytest.raises(ValueError, match="kinetic_energy"):
+        Simulation(Scene(**{**{f: getattr(sc, f) for f in ("domain", "dx", "fluids",
+                                                            "boundaries", "dt_max")},
+                            "physics": [*sc.physics, Clash()]})).run(0.01)
+    assert set(glob.glob(os.path.join(tempfile.gettempdir(), "sphframe-*.nc"))) == before

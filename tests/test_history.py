@@ -286,7 +286,7 @@ def test_live_dataset_still_reads_after_the_run_consolidated(live):
 
     path, rdir = live
     ds = open_history(path)                  # lazy: particle variables not read yet
-    consolidate(path)
+    consolidate(path, {"run_status": "finished"})      # as the writer does at the run's end
     assert not rdir.exists()
     with open_history(path) as whole:
         np.testing.assert_array_equal(ds.position.values, whole.position.values)
@@ -344,3 +344,10 @@ def test_saved_tensors_and_fixed_vectors_are_recorded_and_restart(dim, tmp_path)
     np.testing.assert_array_equal(sim2.state.fluid_by_id("tau"), sim.state.fluid_by_id("tau"))
     out = sim2.run(0.03, 0.01, out=path)
     assert out.sizes["time"] == n + 1 and out.tau.shape[1:] == (sim.state.n_fluid, dim, dim)
+    # plot colours by a tensor's Frobenius norm, and refuses it as arrows in one line
+    from sphframe.plotting import plot_history
+
+    assert len(plot_history(path, field="tau", out=tmp_path / "p")) == 2
+    if dim == 2:
+        with pytest.raises(ValueError, match="arrows = 'tau' is not a saved vector field"):
+            plot_history(path, arrows="tau", out=tmp_path / "q")

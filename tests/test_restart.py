@@ -91,3 +91,62 @@ def test_a_history_without_what_the_step_needs_is_refused_in_one_line(drop, matc
     with pytest.raises(HistoryError, match=match):
         Simulation(cases.get("taylor-green").scene(16), threads=1,
                    scheme="ipc2").restart(tmp_path / "cut.nc")
+
+
+def test_a_plugin_resumes_its_running_sum_from_the_restart_record(tmp_path):
+    """sph_restarted hands a plugin the last record's scalars after the fields are
+    restored: a drag plugin that keeps its dissipated energy in a Python float resumes it,
+    so energy_total continues as in the uninterrupted run (without the hook the sum
+    restarted from 0 and energy_total jumped by the energy taken out before)."""
+    from sphframe import Plugin, hookimpl
+
+    class Drag(Plugin):
+        name = "drag"
+
+        def __init__(self, c=2.0):
+            self.c = c
+            self.lost = 0.0
+            self.seen = []
+
+        def params(self):
+            return {"c": self.c}
+
+        @hookimpl
+        def sph_forces(self, state, nbrs, acc):
+            acc -= self.c * state.v[: state.n_fluid]
+
+        @hookimpl
+        def sph_after_step(self, state, nbrs):
+            nf = state.n_fluid
+            v = state.v[:nf]
+            m = state.rho[:nf] * state.vol[:nf]
+            self.lost += state.dt * self.c * float((m * (v * v).sum(axis=1)).sum())
+
+        @hookimpl
+        def sph_diagnostics(self, state, nbrs):
+            return {"drag_dissipation": (self.lost, "J m-1", "energy taken by the drag")}
+
+        @hookimpl
+        def sph_restarted(self, state, record):
+            self.seen.append((state.t, sorted(record)))
+            self.lost = record["drag_dissipation"]
+
+    def scene():
+        import dataclasses
+
+        sc = couette_scene()
+        return dataclasses.replace(sc, physics=[*sc.physics, Drag()])
+
+    full = Simulation(scene()).run(0.2, 0.05, out=tmp_path / "full.nc")
+    part = tmp_path / "part.nc"
+    Simulation(scene()).run(0.1, 0.05, out=part)
+    sim = Simulation(scene())
+    drag = next(p for p in sim.scene.physics if isinstance(p, Drag))
+    sim.restart(part)
+    assert len(drag.seen) == 1 and drag.seen[0][0] == pytest.approx(0.1)
+    assert {"drag_dissipation", "kinetic_energy", "energy_total"} <= set(drag.seen[0][1])
+    ds = sim.run(0.2, 0.05, out=part)
+    assert full.drag_dissipation.values[-1] > 0.0
+    np.testing.assert_allclose(ds.drag_dissipation.values, full.drag_dissipation.values,
+                               rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(ds.energy_total.values, full.energy_total.values, rtol=1e-9)

@@ -186,7 +186,8 @@ class Case:
             elif p.kind == "bool":
                 v = _as_bool(owner, k, v)
             elif p.kind == "sequence" and not isinstance(v, (list, tuple)):
-                raise ValueError(f"{owner}: {k} must be a list, got {v!r}")
+                raise ValueError(f"{owner}: {k} must be a list, got {v!r} (on the command "
+                                 f"line a JSON list, e.g. {k}='[\"a\", \"b\"]')")
             out[k] = v
         return out
 
@@ -251,19 +252,25 @@ class Case:
                       provenance=provenance(sim))
 
     def run(self, nx=None, t_end=None, out=None, progress=False, threads=None, restart=None,
-            scheme=None, cfl=None, dt_fixed=None, dt_scale=None, **params):
+            scheme=None, cfl=None, dt_fixed=None, dt_scale=None, plugins=(), **params):
         """Build, run and return ``(simulation, dataset, wall seconds)``.
 
         ``restart``: a history file written by this case at the same ``nx`` and parameters;
         the run continues from its last record and appends to it (unless ``out`` names
         another file). ``scheme`` names the time-stepping scheme (default the scene's);
         ``cfl``, ``dt_fixed`` and ``dt_scale`` replace the scene's Courant number, fixed
-        step and factor on the stability limits.
+        step and factor on the stability limits. ``plugins``: more physics for the case's
+        scene (scene entries: names, ``(name, {parameter: value})`` pairs, instances),
+        after its own.
         """
+        import dataclasses
+
         from ..integrator import Simulation
 
         nx = self.check_nx(self.default_nx if nx is None else nx)
         scene = self.scene(nx, **params)
+        if plugins:
+            scene = dataclasses.replace(scene, physics=[*scene.physics, *plugins])
         set_stepping(scene, cfl=cfl, dt_fixed=dt_fixed, dt_scale=dt_scale)
         sim = Simulation(scene, threads=threads, scheme=scheme)
         if restart is not None:

@@ -89,6 +89,24 @@ class Scheme:
         m.fresh = False
         m.current_geometry()
         self.hook.sph_auxiliary(state=self.state, nbrs=m.nbrs)
+        # each plugin's time-step limit once, on the initial state: a limit of the wrong
+        # form is refused here, at construction, naming its plugin
+        self.dt_limits(m.nbrs)
+
+    def dt_limits(self, nb) -> list:
+        """The plugins' ``sph_dt_limit`` results at the positions of ``nb``; a result of
+        the wrong form raises a ValueError that names the plugin."""
+        from ..timestep import limit_mistake
+
+        lims = self.hook.sph_dt_limit(state=self.state, nbrs=nb)
+        if any(limit_mistake(lim) for lim in lims):
+            # which plugin: each one asked again, alone (only when one is wrong)
+            kw = {"state": self.state, "nbrs": nb}
+            for impl in self.hook.sph_dt_limit.get_hookimpls():
+                bad = limit_mistake(impl.function(*[kw[a] for a in impl.argnames]))
+                if bad:
+                    raise ValueError(f"plugin {impl.plugin_name!r}: sph_dt_limit {bad}")
+        return lims
 
     def invalidate(self) -> None:
         for s in self.solvers:
@@ -190,9 +208,8 @@ class Scheme:
                 if nb is None:
                     nb = self.model.current_geometry()
                 try:
-                    lim, why, _ = choose_dt(st, sc.cfl,
-                                            self.hook.sph_dt_limit(state=st, nbrs=nb),
-                                            sc.dt_max, acc, sc.dt_scale)
+                    lim, why, _ = choose_dt(st, sc.cfl, self.dt_limits(nb), sc.dt_max, acc,
+                                            sc.dt_scale)
                 except NoLimit:                     # at rest, no forces: nothing to break
                     lim, why = math.inf, ""
                 if dt > lim:
@@ -203,9 +220,8 @@ class Scheme:
         else:
             if nb is None:
                 nb = self.model.current_geometry()
-            dt, reason, hint = choose_dt(st, sc.cfl,
-                                         self.hook.sph_dt_limit(state=st, nbrs=nb),
-                                         sc.dt_max, acc, sc.dt_scale)
+            dt, reason, hint = choose_dt(st, sc.cfl, self.dt_limits(nb), sc.dt_max, acc,
+                                         sc.dt_scale)
         st.dt_hint = hint
         if not (dt > 0.0 and math.isfinite(dt)):
             from ..guards import SimulationDiverged
