@@ -374,7 +374,8 @@ def build_parser():
     s.add_argument("--field", default=None, help="colour particles by this field")
     s.add_argument("--streamlines", action="store_true", help="velocity streamlines")
     s.add_argument("--arrows", default=None, help="draw arrows of this vector field")
-    s.add_argument("--format", default="png", choices=["png", "pdf"])
+    s.add_argument("--format", default=None, choices=["png", "pdf"],
+                   help="figure format (default: the --out ending's, else png)")
     s.add_argument("--out", default=None, help="output file stem")
     s.add_argument("--slice", default=None, metavar="AXIS=VALUE",
                    help="3D histories: the plane the snapshots show, e.g. z=0.5 (m; default "

@@ -195,11 +195,13 @@ def rise_history(ds, length=None):
     return fig
 
 
-def plot_history(path, times=None, field=None, out=None, fmt="png", streamlines=False,
+def plot_history(path, times=None, field=None, out=None, fmt=None, streamlines=False,
                  arrows=None, t_star=None, slice=None) -> list[str]:
     """Write snapshot figures at the records nearest ``times`` (s) or the dimensionless
     ``t_star`` (default: first, middle, last), a diagnostics figure and, for bubble
-    histories, the rise figure; returns the written file names. ``slice``: the plane
+    histories, the rise figure; returns the written file names (``<out>-snapshots.png``
+    and so on; ``out`` is a stem, and a ``.png``/``.pdf`` ending on it is dropped and
+    gives the format when ``fmt`` is not given; default png). ``slice``: the plane
     ``"z=0.5"`` (or ``(axis, position)``) a 3D history's snapshots show (default: the
     mid-plane of z)."""
     if isinstance(slice, str):
@@ -213,10 +215,16 @@ def plot_history(path, times=None, field=None, out=None, fmt="png", streamlines=
 
     from .history import open_history
 
+    stem = os.fspath(out) if out else os.path.splitext(os.fspath(path))[0]
+    base, ext = os.path.splitext(stem)
+    if out and ext.lower() in (".png", ".pdf"):
+        # '--out fig.png' names the figures fig-snapshots.png, ..., not fig.png-snapshots.png
+        stem = base
+        fmt = fmt or ext.lower()[1:]
+    fmt = fmt or "png"
     if fmt not in ("png", "pdf"):
         raise ValueError(f"plot: format must be 'png' or 'pdf', got {fmt!r}")
     ds = open_history(path, load=True)
-    stem = out or os.path.splitext(os.fspath(path))[0]
     t = ds.time.values
     if t.size == 0:
         raise ValueError(f"plot: {os.fspath(path)!r} has no record yet (its run has just "

@@ -39,6 +39,12 @@ def test_plot_writes_snapshots_and_diagnostics(history, tmp_path, capsys):
     assert main(["plot", str(history), "--format", "pdf", "--out", str(stem)]) == 0
     with open(f"{stem}-snapshots.pdf", "rb") as fh:
         assert fh.read(5) == b"%PDF-"
+    # an --out with the figure's ending: that ending's format, not 'fig.pdf-snapshots.png'
+    os.remove(f"{stem}-snapshots.pdf")
+    assert main(["plot", str(history), "--out", f"{stem}.pdf"]) == 0
+    with open(f"{stem}-snapshots.pdf", "rb") as fh:
+        assert fh.read(5) == b"%PDF-"
+    assert not any(".pdf-" in f or ".png-" in f for f in os.listdir(tmp_path))
 
 
 def test_plot_unknown_field_is_a_clear_error(history, capsys):
