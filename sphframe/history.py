@@ -84,6 +84,12 @@ log = logging.getLogger(__name__)
 
 #: suffix of the folder of record files next to a history being written
 RECORDS = ".records"
+#: the layout of the history files this version writes (the ``history_layout`` attribute;
+#: files without it are layout 1, before the component names became the label
+#: ``spatial_label``); a file of a later layout, from a newer sphframe, is refused by name
+#: rather than misread. Raise it when a change to the file's variables or their meaning
+#: would make an older sphframe read a file wrongly.
+HISTORY_LAYOUT = 2
 #: values of the ``run_status`` attribute, and of :func:`run_state`
 FINISHED, STOPPED, INTERRUPTED, RUNNING, GONE = ("finished", "stopped", "interrupted",
                                                  "running", "gone")
@@ -319,6 +325,7 @@ class HistoryWriter:
         wx.long_name = "position of wall (dummy) particles"
         wx[:] = st.x[st.n_fluid:]
         ds.Conventions = "CF-1.8"
+        ds.history_layout = np.int32(HISTORY_LAYOUT)
         ds.title = f"sphframe run of scene '{sim.scene.name}'"
         ds.institution = "sphframe"
         ds.source = f"sphframe {version()} (incompressible SPH, Almasi et al. 2019)"
@@ -665,6 +672,18 @@ def _open_base(path):
     if missing:
         ds.close()
         raise HistoryError(f"{path!r} is not an sphframe history: it lacks {missing}")
+    layout = ds.attrs.get("history_layout", 1)
+    try:
+        layout = int(layout)
+        newer = layout > HISTORY_LAYOUT
+    except (TypeError, ValueError):
+        newer = True
+    if newer:
+        ds.close()
+        raise HistoryError(f"{path!r} has history layout {layout} (written by sphframe "
+                           f"{ds.attrs.get('sphframe_version', '?')}); this sphframe "
+                           f"({version()}) reads layouts up to {HISTORY_LAYOUT}: read it with "
+                           f"a newer sphframe")
     return ds
 
 

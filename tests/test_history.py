@@ -351,3 +351,31 @@ def test_saved_tensors_and_fixed_vectors_are_recorded_and_restart(dim, tmp_path)
     if dim == 2:
         with pytest.raises(ValueError, match="arrows = 'tau' is not a saved vector field"):
             plot_history(path, arrows="tau", out=tmp_path / "q")
+
+
+def test_a_history_of_a_newer_layout_is_refused_by_name(tmp_path, capsys):
+    """A history written by a newer sphframe whose file layout this one does not know is
+    refused in one line (plot, export, restart), not misread; this version's files say
+    their layout."""
+    import netCDF4
+
+    from sphframe.cli import main
+    from sphframe.history import HISTORY_LAYOUT
+
+    path = tmp_path / "h.nc"
+    Simulation(tiny_scene(), threads=1).run(0.004, 0.004, out=path)
+    with netCDF4.Dataset(path) as nc:
+        assert int(nc.history_layout) == HISTORY_LAYOUT
+    with netCDF4.Dataset(path, "a") as nc:
+        nc.history_layout = np.int32(HISTORY_LAYOUT + 1)
+        nc.sphframe_version = "9.9.0"
+    with pytest.raises(HistoryError, match=rf"has history layout {HISTORY_LAYOUT + 1} "
+                                           r"\(written by sphframe 9.9.0\)"):
+        open_history(path)
+    with pytest.raises(HistoryError, match="history layout"):
+        Simulation(tiny_scene(), threads=1).restart(path)
+    for cmd in (["plot", str(path), "--out", str(tmp_path / "p")],
+                ["export", str(path), "--xdmf", "--out", str(tmp_path / "x.xdmf")]):
+        assert main(cmd) == 2
+        err = capsys.readouterr().err
+        assert "history layout" in err and err.count("\n") == 1
