@@ -91,8 +91,8 @@ RECORDS = ".records"
 #: would make an older sphframe read a file wrongly.
 HISTORY_LAYOUT = 2
 #: values of the ``run_status`` attribute, and of :func:`run_state`
-FINISHED, STOPPED, INTERRUPTED, RUNNING, GONE = ("finished", "stopped", "interrupted",
-                                                 "running", "gone")
+FINISHED, STOPPED, INTERRUPTED, RUNNING, GONE, FAILED = (
+    "finished", "stopped", "interrupted", "running", "gone", "failed")
 
 def _jsonable(o):
     if isinstance(o, np.ndarray):
@@ -260,6 +260,19 @@ class HistoryWriter:
             raise HistoryError(f"cannot write the history file {self.path!r}: the folder "
                                f"{folder!r} does not exist")
         if mode == "w":
+            if os.path.exists(self.path) and os.path.isdir(self.rdir):
+                # an unfinished run's history: live, or killed with records a restart
+                # continues from; a new run does not wipe it in silence
+                state = run_state(self.path)
+                if state == RUNNING:
+                    raise HistoryError(f"{self.path!r} is being written by another run; "
+                                       f"write this one elsewhere (--out)")
+                if state == GONE:
+                    raise HistoryError(
+                        f"{self.path!r} holds the records of a run that was killed: continue "
+                        f"it (--restart {self.path}, Simulation.restart), consolidate it "
+                        f"(sphframe.history.consolidate), or remove it and its "
+                        f"{os.path.basename(self.rdir)} folder for a new run")
             self.fields = sim.saved_fields()
             # a folder of records left by an earlier run at this path goes first, so that
             # no reader can pair the new base with old records
@@ -278,6 +291,9 @@ class HistoryWriter:
             self._parts = [(os.path.abspath(base), times)] + \
                           [(os.path.abspath(f), t) for f, t in files]
             self.k = len(times) + len(files)
+            # a leg after a stop or a failure: that diagnosis was the earlier leg's (it is
+            # kept in the 'history' attribute), this leg sets its own
+            self.attrs.update(stopped=None, failed=None)
         self.n = st.n_fluid
         try:
             os.makedirs(self.rdir, exist_ok=True)
@@ -398,10 +414,14 @@ class HistoryWriter:
         if not self._open:
             return
         self._open = False
-        if "stopped" in self.attrs:
+        unwinding = sys.exc_info()[1]               # closing while an exception unwinds
+        if self.attrs.get("stopped"):
             status = STOPPED
-        elif sys.exc_info()[0] is not None:         # closing while an exception unwinds
+        elif isinstance(unwinding, KeyboardInterrupt):     # Ctrl-C, SIGTERM
             status = INTERRUPTED
+        elif unwinding is not None:
+            status = FAILED                         # an error, named in 'failed'
+            self.attrs["failed"] = f"{type(unwinding).__name__}: {unwinding}"[:2000]
         else:
             status = FINISHED
         attrs = dict(self.attrs, run_status=status)
@@ -477,7 +497,13 @@ def consolidate(path, attrs=None, force=False) -> None:
                     out[k] = v[0]
             k += 1
         for key, val in attrs.items():
-            dst.setncattr(key, val)
+            if val is not None:
+                dst.setncattr(key, val)
+            elif key in dst.ncattrs():              # None: remove (an earlier leg's)
+                stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+                dst.history = f"{dst.history}\n{stamp} restarted; before: {key} = " \
+                              f"{dst.getncattr(key)}"
+                dst.delncattr(key)
         if files:
             stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
             dst.history = f"{dst.history}\n{stamp} {len(files)} records appended"

@@ -245,6 +245,15 @@ class Runner:
             if absent:
                 log.warning("restart from %s: the history has no %s; those fields start from "
                             "their initial values", path, ", ".join(stored[n] for n in absent))
+            # every record must read back (checksums): the restart appends to this file
+            # and consolidates it at its end, which a damaged earlier record would fail
+            # after the whole run
+            for var in ds.data_vars.values():
+                if "time" in var.dims and var.ndim > 1:
+                    for k in range(ds.sizes["time"]):
+                        var.isel(time=k).load()       # one record at a time in memory
+                else:
+                    var.load()
             last = {name: ds[var].isel(time=-1).values for name, var in stored.items()
                     if var in ds}
             # the last record's scalars, for the plugins' sph_restarted
@@ -255,7 +264,7 @@ class Runner:
         except (KeyError, ValueError, IndexError) as exc:
             raise HistoryError(f"{path!r} cannot restart this scene: {exc}") from exc
         except (RuntimeError, OSError) as exc:        # netCDF/HDF5 reading damaged data
-            raise HistoryError(f"{path!r} is damaged: its last record cannot be read "
+            raise HistoryError(f"{path!r} is damaged: its records cannot be read "
                                f"({exc})") from exc
         finally:
             ds.close()
@@ -315,7 +324,7 @@ class Runner:
             written = st.step
             self.resumed_from = None
             timers["output"] += time.perf_counter() - t0
-            for next_out in schedule:
+            for next_out in _without_slivers(schedule, st):
                 while st.t < next_out * (1 - 1e-12):
                     try:
                         with stepping():        # Ctrl-C waits for the step's end
@@ -360,6 +369,37 @@ class Runner:
         if tmp is not None:
             os.unlink(tmp)
         return ds
+
+
+#: a record time closer than this fraction of the last step to the one after it is merged
+#: into that one (the step between them would be a sliver, see :func:`_without_slivers`)
+SLIVER = 0.05
+
+
+def _without_slivers(schedule, st):
+    """The record times of ``schedule``, except one followed by another less than
+    :data:`SLIVER` of the last step ``st.dt`` later: the step between the two would be a
+    sliver, whose pressure is the divergence left by the last projection divided by that
+    tiny step (a Laplace drop's jump read -17 Pa for 1 Pa, a t_end 3.5e-8 s past a record
+    time), so the run records once, at the later time. A sliver from the start of a leg
+    (a restart to a time a fraction of a step on) cannot be merged and is warned of."""
+    it = iter(schedule)
+    try:
+        t = next(it)
+    except StopIteration:
+        return
+    if st.dt > 0.0 and t - st.t < SLIVER * st.dt:
+        log.warning("the run goes to t = %.10g s, %.3g of a step past t = %.10g s: its one "
+                    "step is a sliver, whose pressure is dominated by the divergence "
+                    "cleaning; run at least a step further", t, (t - st.t) / st.dt, st.t)
+    for after in it:
+        if st.dt > 0.0 and after - t < SLIVER * st.dt:
+            log.info("record at t = %.10g s merged into t = %.10g s (%.3g of a step later)",
+                     t, after, (after - t) / st.dt)
+        else:
+            yield t
+        t = after
+    yield t
 
 
 def _remove_history(path) -> None:

@@ -26,7 +26,7 @@ import time
 PREFERRED = ("kinetic_energy", "max_speed", "pressure_jump", "drop_deformation",
              "field_deformation", "drop_centroid_y", "drop_velocity_y", "circularity",
              "ppe_iterations")
-ENDED = {"finished": 0, "stopped": 3, "interrupted": 3, "gone": 3}
+ENDED = {"finished": 0, "stopped": 3, "interrupted": 3, "gone": 3, "failed": 3}
 
 
 def _has_display() -> bool:

@@ -202,10 +202,10 @@ def couette_history(tmp_path_factory):
     return path
 
 
-def damaged_copy(src, dst):
-    """Copy ``src`` with one byte changed inside the last record's positions."""
+def damaged_copy(src, dst, record=-1):
+    """Copy ``src`` with one byte changed inside the positions of ``record`` (the last)."""
     with open_history(src) as ds:
-        last = np.ascontiguousarray(ds.position.values[-1], dtype="<f8").tobytes()
+        last = np.ascontiguousarray(ds.position.values[record], dtype="<f8").tobytes()
     data = bytearray(src.read_bytes())
     at = data.find(last)
     assert at > 0, "the record's bytes were not found contiguously"
@@ -218,8 +218,13 @@ def test_damaged_history_is_an_error_on_reading(couette_history, tmp_path):
     bad = damaged_copy(couette_history, tmp_path / "damaged.nc")
     with pytest.raises(HistoryError, match="is damaged: its data cannot be read"):
         open_history(bad, load=True)
-    with pytest.raises(HistoryError, match="is damaged: its last record cannot be read"):
+    with pytest.raises(HistoryError, match="is damaged: its records cannot be read"):
         Simulation(cases.get("couette").scene(16)).restart(bad)
+    # an earlier record damaged: refused at the restart, not after the run (whose end
+    # consolidates the whole file, which then failed with a netCDF traceback)
+    early = damaged_copy(couette_history, tmp_path / "early.nc", record=0)
+    with pytest.raises(HistoryError, match="is damaged: its records cannot be read"):
+        Simulation(cases.get("couette").scene(16)).restart(early)
     # the undamaged file reads and restarts
     open_history(couette_history, load=True)
     sim = Simulation(cases.get("couette").scene(16)).restart(couette_history)

@@ -154,6 +154,12 @@ def test_consolidate_by_hand_refuses_a_live_run_and_marks_a_dead_one(tmp_path):
     assert not os.path.exists(records_dir(path)) and run_state(path) == "gone"
     ds = open_history(path, load=True)
     assert check_whole(ds) == n and ds.attrs["run_status"] == "gone"
+    # a new run to the killed run's file is refused: its records would be wiped
+    from test_history import tiny_scene
+
+    with pytest.raises(HistoryError, match="holds the records of a run that was killed"):
+        Simulation(tiny_scene(), threads=1).run(0.004, 0.004, out=other)
+    assert len([f for f in os.listdir(records_dir(other)) if f.startswith("r")]) == n
     # a sweep's worker killed with its cluster: settled as interrupted
     assert settle_interrupted([str(other)]) == [str(other)]
     assert run_state(other) == "interrupted"

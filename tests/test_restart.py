@@ -150,3 +150,66 @@ def test_a_plugin_resumes_its_running_sum_from_the_restart_record(tmp_path):
     np.testing.assert_allclose(ds.drag_dissipation.values, full.drag_dissipation.values,
                                rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(ds.energy_total.values, full.energy_total.values, rtol=1e-9)
+
+
+def test_a_record_a_sliver_before_the_end_is_merged_into_it(tmp_path, caplog):
+    """t_end a round-off past a record time: the run records once, at t_end, without a
+    sliver step (whose pressure is the last divergence over a tiny dt: a Laplace drop's
+    jump read -17 Pa for 1 Pa); a restart to a time a fraction of a step on is warned of."""
+    import logging
+
+    oe = 0.01
+    ds = Simulation(couette_scene()).run(2 * oe + 1e-9, oe, out=tmp_path / "a.nc")
+    np.testing.assert_allclose(ds.time.values, [0.0, oe, 2 * oe + 1e-9], atol=1e-15)
+    steps = np.diff(ds.step.values)
+    assert np.all(steps >= 1)
+    whole = Simulation(couette_scene()).run(2 * oe, oe, out=tmp_path / "b.nc")
+    # the same steps, the last one longer by the 1e-9 s: no sliver
+    assert list(ds.step.values) == list(whole.step.values)
+    np.testing.assert_allclose(ds.pressure.values[-1], whole.pressure.values[-1],
+                               atol=1e-6 * np.abs(whole.pressure.values[-1]).max())
+    sim = Simulation(couette_scene()).restart(tmp_path / "a.nc")
+    with caplog.at_level(logging.WARNING, logger="sphframe"):
+        sim.run(2 * oe + 2e-9, oe, out=tmp_path / "a.nc")
+    assert "its one step is a sliver" in caplog.text
+
+
+def test_a_leg_after_a_stop_drops_its_diagnosis_and_an_error_is_failed(tmp_path):
+    """A history stopped by a guard and continued to its end reads finished without the
+    first leg's 'stopped' diagnosis (kept in 'history'); a run that an error ends (not an
+    interrupt) is marked failed, the error named."""
+    import netCDF4
+
+    from sphframe import Plugin, hookimpl
+    from sphframe.guards import SimulationDiverged
+
+    path = tmp_path / "stop.nc"
+    sc = cases.get("poiseuille").scene(20, force=1e12)
+    sc.dt_fixed = 0.01
+    with pytest.raises(SimulationDiverged):
+        Simulation(sc).run(1.0, out=path)
+    with netCDF4.Dataset(path) as nc:
+        assert nc.run_status == "stopped" and nc.stopped
+    sim = Simulation(cases.get("poiseuille").scene(20, force=1e12)).restart(path)
+    sim.run(2e-6, out=path)
+    with netCDF4.Dataset(path) as nc:
+        assert nc.run_status == "finished" and "stopped" not in nc.ncattrs()
+        assert "restarted; before: stopped = particle left the domain" in nc.history
+
+    class Boom(Plugin):
+        name = "boom"
+
+        @hookimpl
+        def sph_after_step(self, state):
+            if state.step == 2:
+                raise RuntimeError("the plugin's own bug")
+
+    import dataclasses
+
+    sc = couette_scene()
+    out = tmp_path / "f.nc"
+    with pytest.raises(RuntimeError, match="own bug"):
+        Simulation(dataclasses.replace(sc, physics=[*sc.physics, Boom()])).run(0.01, out=out)
+    with netCDF4.Dataset(out) as nc:
+        assert nc.run_status == "failed"
+        assert nc.failed == "RuntimeError: the plugin's own bug"
