@@ -362,6 +362,11 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
         if v0.shape != (nf, dim) or not np.all(np.isfinite(v0)):
             raise ValueError(f"Scene: initial_velocity must return finite values of shape "
                              f"({nf}, {dim}), got {v0.shape}")
+        vmax = float(np.abs(v0).max()) if nf else 0.0
+        if vmax > 1e100:
+            # finite, but its kinetic energy (and the first record) would overflow to inf
+            raise ValueError(f"Scene: initial_velocity gives speeds up to {vmax:.3g} m/s, out "
+                             f"of range (<= 1e100 m/s: the kinetic energy must stay finite)")
         st.v[:nf] = v0
     v_lattice = lattice_volume(dx, h, dim)
     st.vol[nf:] = v_lattice

@@ -476,11 +476,26 @@ def _main(argv) -> int:
         print("sphframe: interrupted", file=sys.stderr)
         return 130
     except SystemError as exc:
-        # a second Ctrl-C that lands inside a numba kernel comes back wrapped
-        if isinstance(exc.__context__, KeyboardInterrupt):
+        # a Ctrl-C or SIGTERM that lands inside numba (a second one during a step, or one
+        # while a kernel is loaded from the cache at start-up) comes back wrapped, maybe
+        # more than once
+        cause = _interrupt_in(exc)
+        if cause is not None:
             print("sphframe: interrupted", file=sys.stderr)
-            return 143 if isinstance(exc.__context__, Terminated) else 130
+            return 143 if isinstance(cause, Terminated) else 130
         raise
+
+
+def _interrupt_in(exc, depth=8):
+    """The KeyboardInterrupt (or Terminated) in the chain of ``exc``'s causes and
+    contexts, if any."""
+    seen = 0
+    while exc is not None and seen < depth:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -315,6 +315,11 @@ class HistoryWriter:
                 shutil.rmtree(self.rdir, ignore_errors=True)
                 raise HistoryError(f"cannot write the history file {self.path!r}: "
                                    f"{exc.strerror or exc}") from exc
+            except BaseException:
+                # an interrupt (or an error) before the base exists: no folder left
+                # behind without its history
+                shutil.rmtree(self.rdir, ignore_errors=True)
+                raise
         # an XDMF view at the default place, written before this run, follows the records
         default_view = os.path.splitext(self.path)[0] + ".xdmf"
         if os.path.exists(default_view):

@@ -74,6 +74,11 @@ class Simulation:
     neighbour_trigger = "max"
 
     def __init__(self, scene, *, threads: int | None = None, scheme: str | None = None):
+        from .scene import Scene
+
+        if not isinstance(scene, Scene):
+            raise ValueError(f"Simulation: scene must be a Scene (e.g. "
+                             f"sphframe.cases.get('laplace').scene(40)), got {scene!r}")
         check_threads(threads)
         self.scene = scene
         if scheme is not None:

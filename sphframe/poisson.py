@@ -914,11 +914,18 @@ class AMGSolver:
         return b, math.sqrt(_dot(b, b))
 
     def _ready(self, a):
-        """The hierarchy for ``a``: set up, or its operators refreshed, when due."""
-        if self.ml is None or self.ml.levels[0].A.shape != a.shape:
-            self._setup(a)
-        elif self._refresh_due:
-            self._refresh(a)
+        """The hierarchy for ``a``: set up, or its operators refreshed, when due; a matrix
+        the setup cannot take (non-finite or degenerate entries: absurd material values,
+        a state gone bad) is a :class:`SolveFailed`."""
+        try:
+            if self.ml is None or self.ml.levels[0].A.shape != a.shape:
+                self._setup(a)
+            elif self._refresh_due:
+                self._refresh(a)
+        except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
+            self.ml = None
+            raise SolveFailed(self.name, 0, float("nan"), self.rtol,
+                              self.hint or f"the AMG setup failed: {exc}") from exc
 
     def _finish(self, a, b, x, it, res):
         """After a CG run: a rebuild and a second run if it did not converge, the
@@ -999,6 +1006,8 @@ def _flatten(ml):
     pp, pi, pv, ppo, pio = cat([lv.P for lv in levels[:-1]])
     rp, ri, rv, rpo, rio = cat([lv.R for lv in levels[:-1]])
     coarse = levels[-1].A.toarray()
+    if not np.all(np.isfinite(coarse)):
+        raise np.linalg.LinAlgError("the coarsest operator has non-finite entries")
     cinv = np.linalg.pinv(coarse)
     tot = int(vo[-1])
     # level k's indptr starts at ptr_off[k] (its rows follow from vo)

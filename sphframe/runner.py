@@ -31,6 +31,9 @@ class OutputSchedule:
     ``t_end = 1e9`` that stops after a few steps does not list its records)."""
 
     def __init__(self, t_start: float, t_end: float, every: float | None = None, times=None):
+        for name, v in (("t_end", t_end), ("output_every", every)):
+            if isinstance(v, (bool, np.bool_, str, bytes)):
+                raise ValueError(f"run: {name} must be a number of seconds, got {v!r}")
         t_end = float(t_end)
         if not (t_end > t_start and math.isfinite(t_end)):
             raise ValueError(f"run: t_end = {t_end!r} must be finite and after the current "
@@ -214,10 +217,13 @@ class Runner:
         try:
             st = self.state
             nf = st.n_fluid
-            if ds.sizes.get("particle") != nf or ds.sizes.get("time", 0) < 1:
-                raise HistoryError(f"{path!r} holds {ds.sizes.get('particle')} particles and "
-                                   f"{ds.sizes.get('time', 0)} records; this scene has {nf} "
-                                   f"particles: restart needs the scene that wrote it")
+            if ds.sizes.get("particle") != nf:
+                raise HistoryError(f"{path!r} holds {ds.sizes.get('particle')} particles; "
+                                   f"this scene has {nf}: restart needs the scene that wrote "
+                                   f"it")
+            if ds.sizes.get("time", 0) < 1:
+                raise HistoryError(f"{path!r} holds no record (its run ended before the "
+                                   f"first): there is nothing to continue; start a new run")
             if not np.array_equal(ds["phase"].values, st.fluid_by_id("phase")):
                 raise HistoryError(f"{path!r}: the particles' phases differ from this scene's")
             written = ds.attrs.get("scheme", "balanced")      # older files: balanced
@@ -298,8 +304,11 @@ class Runner:
         sim = self.sim
         st = self.state
         timers = self.model.timers
-        if max_steps is not None and max_steps < 1:
-            raise ValueError(f"run: max_steps = {max_steps!r} must be >= 1")
+        if max_steps is not None and (isinstance(max_steps, (bool, np.bool_)) or not isinstance(
+                max_steps, (int, np.integer)) or max_steps < 1):
+            raise ValueError(f"run: max_steps = {max_steps!r} must be a whole number >= 1")
+        if out is not None and not isinstance(out, (str, os.PathLike)):
+            raise ValueError(f"run: out must be a file path (str or os.PathLike), got {out!r}")
         t_end = schedule.t_end
         tmp = None
         if out is None:

@@ -73,6 +73,9 @@ class Fluid:
     sigma: float | None = None
 
     def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"Fluid: name must be a non-empty string (it labels the phase in "
+                             f"the history), got {self.name!r}")
         owner = f"Fluid '{self.name}'"
         self.rho = check_number(owner, "rho", self.rho, lo=0.0, lo_open=True)
         self.mu = check_number(owner, "mu", self.mu, lo=0.0)
@@ -173,6 +176,9 @@ class Scene:
                 raise ValueError(f"Scene: {name} must be a list, got {getattr(self, name)!r}")
         if not isinstance(self.meta, dict):
             raise ValueError(f"Scene: meta must be a dict, got {self.meta!r}")
+        for f in self.fluids:
+            if not isinstance(f, Fluid):
+                raise ValueError(f"Scene: fluids must be Fluid(...) entries, got {f!r}")
         self.dx = check_number("Scene", "dx", self.dx, lo=0.0, lo_open=True)
         counts = lattice_counts(self.domain, self.dx)
         if min(counts) < MIN_PARTICLES_ACROSS:

@@ -171,3 +171,30 @@ def test_run_adds_a_configured_plugin_and_names_a_wrong_parameter(tmp_path, caps
     assert err.count("\n") == 1
     assert main(["run", "couette", "--nx", "16", "--quiet", "--plugin", "[gravity]"]) == 2
     assert "is not valid JSON" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("signal_exc, code", [("KeyboardInterrupt", 130), ("Terminated", 143)])
+def test_an_interrupt_wrapped_twice_by_numba_exits_as_an_interrupt(signal_exc, code,
+                                                                  monkeypatch, capsys):
+    """A signal while numba loads a kernel from its cache (start-up) comes back as a
+    SystemError whose context is another SystemError around the interrupt: one line and
+    130 / 143, not a traceback and exit 1."""
+    import sphframe.cli as cli
+    from sphframe.interrupt import Terminated
+
+    exc_class = Terminated if signal_exc == "Terminated" else KeyboardInterrupt
+
+    def wrapped(args):
+        try:
+            try:
+                raise exc_class()
+            except KeyboardInterrupt:
+                raise SystemError("_numba_unpickle returned a result with an "  # noqa: B904
+                                  "exception set")                        # (as numba does)
+        except SystemError:
+            raise SystemError("CPUDispatcher(_kernel_values) returned a "  # noqa: B904
+                              "result with an exception set")
+
+    monkeypatch.setattr(cli, "cmd_list", wrapped)
+    assert main(["list"]) == code
+    assert capsys.readouterr().err == "sphframe: interrupted\n"

@@ -213,3 +213,15 @@ def test_a_leg_after_a_stop_drops_its_diagnosis_and_an_error_is_failed(tmp_path)
     with netCDF4.Dataset(out) as nc:
         assert nc.run_status == "failed"
         assert nc.failed == "RuntimeError: the plugin's own bug"
+
+
+def test_a_history_without_a_record_is_refused_for_what_it_is(tmp_path):
+    from sphframe.history import HistoryWriter
+
+    path = tmp_path / "empty.nc"
+    sim = Simulation(couette_scene())
+    w = HistoryWriter(path, sim)          # a run interrupted before its first record
+    w.close()
+    assert open_history(path).sizes["time"] == 0
+    with pytest.raises(HistoryError, match="holds no record .*start a new run"):
+        Simulation(couette_scene()).restart(path)

@@ -123,6 +123,17 @@ CASES = {
                             ["Circle | 3: both sides must be shapes", "got int"]),
     "intersection with None": (lambda: Circle((0, 0), 1.0) & None,
                                ["Circle & None: both sides must be shapes"]),
+    "fluid name a number": (lambda: Fluid(5, rho=1.0), ["Fluid: name must be a non-empty "
+                                                        "string", "got 5"]),
+    "fluid name empty": (lambda: Fluid("", rho=1.0), ["Fluid: name must be a non-empty"]),
+    "fluid not a Fluid": (lambda: scene(fluids=[1]), ["Scene: fluids must be Fluid(...) "
+                                                       "entries, got 1"]),
+    "simulation of no scene": (lambda: Simulation(None), ["Simulation: scene must be a Scene"]),
+    "initial velocity overflowing": (
+        lambda: Simulation(scene(initial_velocity=lambda x: np.full_like(x, 1e300))),
+        ["initial_velocity gives speeds up to 1e+300 m/s, out of range"]),
+    "simulation of a name": (lambda: Simulation("laplace"),
+                             ["Simulation: scene must be a Scene", "'laplace'"]),
 }
 
 
@@ -134,6 +145,12 @@ def test_bad_input_raises_naming_the_parameter(name):
     msg = str(e.value)
     for frag in fragments:
         assert frag in msg, f"{frag!r} not in {msg!r}"
+
+
+@pytest.mark.parametrize("t_end", ["0.001", True])
+def test_run_rejects_a_t_end_that_is_no_number(t_end):
+    with pytest.raises(ValueError, match=r"run: t_end must be a number of seconds"):
+        Simulation(scene()).run(t_end=t_end)
 
 
 @pytest.mark.parametrize("t_end", [0.0, -1.0, float("nan"), float("inf")])
@@ -154,7 +171,12 @@ def test_run_rejects_t_end_before_current_time(tmp_path):
 
 @pytest.mark.parametrize("kw, frag", [({"output_every": 0.0}, "output_every = 0.0"),
                                       ({"output_every": -1.0}, "output_every = -1.0"),
-                                      ({"max_steps": 0}, "max_steps = 0")])
+                                      ({"output_every": "0.01"}, "output_every must be a "
+                                                                 "number of seconds"),
+                                      ({"max_steps": 0}, "max_steps = 0"),
+                                      ({"max_steps": 1.5}, "max_steps = 1.5 must be a whole"),
+                                      ({"max_steps": True}, "max_steps = True"),
+                                      ({"out": 5}, "out must be a file path")])
 def test_run_rejects_bad_output_arguments(kw, frag):
     with pytest.raises(ValueError, match=re.escape(frag)):
         Simulation(scene()).run(t_end=0.1, **kw)
