@@ -145,7 +145,10 @@ class Interface(Plugin):
             "drop_minor_axis": (small, "m", "minor diameter from second moments"),
             "drop_angle": (ang, "rad", "angle of the major axis from +x"),
             "drop_deformation": (dg.deformation(big, small), "1", "(A - B) / (A + B)"),
-            "pressure_jump": (dp, "Pa", "mean pressure inside minus outside the interface"),
+            "pressure_jump": (dp, "Pa", "mean pressure inside minus outside the interface "
+                                        "(NaN: no particle farther than band h from it on a "
+                                        "side, e.g. a drop of under about 3 smoothing "
+                                        "lengths)"),
             "drop_velocity_x": (float(vmean[0]), "m s-1", "mean velocity of the phase, x"),
             "drop_velocity_y": (float(vmean[1]), "m s-1", "mean velocity of the phase, y"),
         }
@@ -158,12 +161,14 @@ class Interface(Plugin):
                                   "area from the colour function, sum V C")
         out["outline_radius_cv"] = (dg.boundary_radius_spread(x, inside, c), "1",
                                     "std/mean of the outline radius R(theta) of the phase "
-                                    "(36 sectors)")
+                                    "(36 sectors; NaN: fewer particles in the phase than "
+                                    "sectors)")
         circ, per, _ = dg.circularity(x, inside, self.contour_smoothing * state.h,
                                       0.5 * state.dx)
         out["circularity"] = (circ, "1", "perimeter of the circle of equal area over the "
                                          "interface perimeter (0.5 contour of the phase "
-                                         "indicator smoothed over contour_smoothing h)")
+                                         "indicator smoothed over contour_smoothing h; NaN: "
+                                         "no such contour, the phase too small or too thin)")
         out["interface_perimeter"] = (per, "m", "length of the 0.5 contour of the phase "
                                                 "indicator")
         out.update(self._pieces(state, nbrs, inside, vol, a, "area"))

@@ -34,6 +34,14 @@ def warm_up(case, nx, threads, params, schemes=(None,)) -> None:
             os.remove(tmp)
 
 
+def resolutions(case, nxs) -> list[int]:
+    """``nxs`` checked against ``case``'s range, each once (a study's resolutions)."""
+    nxs = [case.check_nx(nx) for nx in nxs]
+    if len(set(nxs)) != len(nxs):
+        raise ValueError(f"accuracy: nx {nxs} repeats a resolution (each is run once)")
+    return nxs
+
+
 def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None,
                    keep_histories=False) -> dict:
     """Run ``case`` at each ``nx``; write ``prefix``.csv/.nc (and .png with matplotlib);
@@ -48,7 +56,7 @@ def accuracy_table(case, nxs, prefix, threads=None, params=None, echo=None,
     """
     rows = []
     params = {**getattr(case, "accuracy_params", {}), **(params or {})}
-    nxs = [case.check_nx(nx) for nx in nxs]          # bad input named before any run
+    nxs = resolutions(case, nxs)                     # bad input named before any run
     warm_up(case, min(nxs), threads, params)
     for nx in nxs:
         out = f"{prefix}-nx{nx}.nc" if keep_histories else None

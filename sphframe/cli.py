@@ -317,7 +317,9 @@ def build_parser():
             s.add_argument("--cfl", type=float, default=None,
                            help="Courant number instead of the case's")
             s.add_argument("--dt-fixed", type=float, default=None,
-                           help="a fixed time step (s) instead of the stability limits")
+                           help="a fixed time step (s) instead of the stability limits "
+                                "(the two steps before each record share what remains; "
+                                "the history's dt holds the steps taken)")
             s.add_argument("--dt-scale", type=float, default=None,
                            help="factor on every stability limit, in (0, 4] (a stability "
                                 "sweep: 0.5 1 1.5)")

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .accuracy import warm_up
+from .accuracy import resolutions, warm_up
 
 COLUMNS = ["case", "kind", "scheme", "cfl", "dt_fixed", "nx", "n_particles", "n_steps",
            "wall_s", "cpu_s", "value", "reference", "rel_error", "order", "order_vs_reference",
@@ -80,7 +80,7 @@ def compare_schemes(case, schemes, nxs, prefix, cfls=None, time_nx=None, time_le
                          f"steps give one observed order)")
     params = {**getattr(case, "accuracy_params", {}), **(params or {})}
     say = echo or (lambda s: None)
-    nxs = [case.check_nx(nx) for nx in nxs]          # bad input named before any run
+    nxs = resolutions(case, nxs)                     # bad input named before any run
     time_nx = nxs[0] if time_nx is None else case.check_nx(time_nx)
     warm_up(case, min(nxs), threads, params, schemes)     # untimed: kernels, AMG, writer
     rows = []

@@ -68,6 +68,11 @@ def check_state(sim) -> None:
 
     def fail(check, message, idx=None, cause=None, suggestion=None):
         c, s = likely_cause(st.dt_reason, st.dt_hint)
+        scale = getattr(sc, "dt_scale", 1.0) or 1.0
+        if scale > 1.0 and sc.dt_fixed is None:
+            # every stability limit was stretched: that, before anything the limit names
+            c = f"every stability limit multiplied by dt_scale = {scale:g} ({c})"
+            s = f"lower dt_scale to 1 or less (the limits hold at 1); {s}"
         kw = {}
         if idx is not None:
             kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),

@@ -310,6 +310,11 @@ class Runner:
         if out is not None and not isinstance(out, (str, os.PathLike)):
             raise ValueError(f"run: out must be a file path (str or os.PathLike), got {out!r}")
         t_end = schedule.t_end
+        fixed = sim.scene.dt_fixed
+        if fixed is not None and schedule.every < fixed * (1 - 1e-9):
+            log.warning("dt_fixed = %.4g s is longer than the output interval %.4g s: every "
+                        "step is cut to the record times; record less often for steps of "
+                        "dt_fixed", fixed, schedule.every)
         tmp = None
         if out is None:
             import tempfile

@@ -126,7 +126,10 @@ class Scene:
         ``dt_max``), in (0, 4]; 1 by default. A stability sweep runs 0.5, 1 and 1.5.
     dt_fixed : float, optional
         Use this time step whatever the stability limits say (time-step studies; the
-        guards still watch the run).
+        guards still watch the run). Each record time is landed on: the last two steps
+        before it share what remains (so no step is a sliver), and a step longer than the
+        output interval is that interval; for a uniform step choose ``output_every`` a
+        multiple of ``dt_fixed``. The history's ``dt`` holds the steps taken.
     max_kinetic_energy : float, optional
         Kinetic energy (J m-1 in 2D, per unit depth; J in 3D) above which the run stops.
     volume_relaxation_time : float, optional
@@ -220,6 +223,11 @@ class Scene:
         self.plugins = self._resolve_plugins()
         self._check_dimensions()
         self._check_sides()
+        if self.pressure_reference is not None and \
+                self.side_kinds.get(self.pressure_reference) == "periodic":
+            raise ValueError(f"Scene: pressure_reference = {self.pressure_reference!r} is a "
+                             f"periodic side (no wall to hold the pressure at); choose a wall "
+                             f"side, or None for a zero-mean pressure")
         pm = registry.build_manager(self.plugins)
         pm.hook.sph_validate(scene=self)
         self._check_boundary_conditions(pm)

@@ -279,6 +279,13 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
             takes = ", ".join(sorted(known)) or "no parameters (nothing to sweep)"
             raise ValueError(f"sweep: case {case} has no parameter {', '.join(bad)}; it "
                              f"takes {takes}")
+    both = sorted(set(params) & set(fixed or {}))
+    if both:
+        raise ValueError(f"sweep: {', '.join(both)} both swept and fixed (--param and --set); "
+                         f"give each parameter one way")
+    if not (isinstance(plot_t_star, (int, float)) and math.isfinite(plot_t_star)
+            and plot_t_star >= 0):
+        raise ValueError(f"sweep: plot_t_star = {plot_t_star!r} must be a time >= 0")
     workers = int(workers)
     if workers < 1:
         raise ValueError(f"sweep: workers = {workers} must be >= 1")

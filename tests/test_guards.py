@@ -242,3 +242,36 @@ def test_a_run_without_a_file_that_fails_at_its_start_leaves_no_temporary(tmp_pa
                                                             "boundaries", "dt_max")},
                             "physics": [*sc.physics, Clash()]})).run(0.01)
     assert set(glob.glob(os.path.join(tempfile.gettempdir(), "sphframe-*.nc"))) == before
+
+
+def test_a_guard_stop_under_stretched_limits_names_dt_scale():
+    """With dt_scale > 1 every limit was stretched by the user: the diagnosis says so first
+    (it blamed 'body forces and the electric field' in a scene with neither)."""
+    from sphframe import cases
+    from sphframe.guards import check_state
+
+    sc = cases.get("couette").scene(16)
+    sc.dt_scale = 3.0
+    sim = Simulation(sc, threads=1)
+    sim.step()
+    sim.state.v[0, 0] = np.nan
+    with pytest.raises(SimulationDiverged) as e:
+        check_state(sim)
+    assert "dt_scale = 3" in e.value.cause and "lower dt_scale" in e.value.suggestion
+    sc.dt_scale = 1.0
+    with pytest.raises(SimulationDiverged) as e:
+        check_state(sim)
+    assert "dt_scale" not in str(e.value)
+
+
+def test_a_fixed_step_longer_than_the_output_interval_is_said(caplog):
+    import logging
+
+    from sphframe import cases
+
+    sc = cases.get("couette").scene(16)
+    sc.dt_fixed = 0.004
+    with caplog.at_level(logging.WARNING, logger="sphframe"):
+        ds = Simulation(sc, threads=1).run(0.006, 0.002)
+    assert "dt_fixed = 0.004 s is longer than the output interval 0.002 s" in caplog.text
+    np.testing.assert_allclose(ds.dt.values[1:], 0.002)     # the steps taken, recorded

@@ -129,6 +129,10 @@ CASES = {
     "fluid not a Fluid": (lambda: scene(fluids=[1]), ["Scene: fluids must be Fluid(...) "
                                                        "entries, got 1"]),
     "simulation of no scene": (lambda: Simulation(None), ["Simulation: scene must be a Scene"]),
+    "pressure reference on a periodic side": (
+        lambda: scene(boundaries=[Periodic("x"), Walls(bottom="no-slip", top="no-slip")],
+                      pressure_reference="left"),
+        ["pressure_reference = 'left' is a periodic side"]),
     "initial velocity overflowing": (
         lambda: Simulation(scene(initial_velocity=lambda x: np.full_like(x, 1e300))),
         ["initial_velocity gives speeds up to 1e+300 m/s, out of range"]),

@@ -199,3 +199,21 @@ def test_local_cluster_workers_compile_after_their_threads_started(tmp_path):
                          timeout=300, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-2000:]
     assert "threads" in res.stdout, res.stderr[-2000:]
+
+
+def test_a_parameter_both_swept_and_fixed_is_refused_before_any_run(tmp_path):
+    with pytest.raises(ValueError, match="sweep: gamma both swept and fixed"):
+        run_sweep("laplace", {"gamma": [0.1, 0.2]}, fixed={"gamma": 0.3},
+                  out=tmp_path / "s.nc", synchronous=True)
+    with pytest.raises(ValueError, match="plot_t_star = nan must be a time"):
+        run_sweep("laplace", {"gamma": [0.1]}, out=tmp_path / "s.nc", synchronous=True,
+                  plot_t_star=float("nan"))
+    assert not (tmp_path / "s-runs").exists()
+
+
+def test_a_study_runs_each_resolution_once():
+    from sphframe import cases
+    from sphframe.accuracy import resolutions
+
+    with pytest.raises(ValueError, match=r"nx \[24, 24\] repeats a resolution"):
+        resolutions(cases.get("laplace"), [24, 24])
