@@ -457,6 +457,9 @@ def _main(argv) -> int:
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
+        if getattr(args, "out", None) is not None and not str(args.out).strip():
+            raise ValueError("--out is empty: give a file name, or leave --out out for the "
+                             "default")
         return args.func(args)
     except SimulationDiverged as exc:
         print(f"sphframe: run stopped: {exc}", file=sys.stderr)

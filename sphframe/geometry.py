@@ -341,6 +341,23 @@ class _Intersection(Shape):
         return np.maximum(ba[0], bb[0]), np.minimum(ba[1], bb[1])
 
 
+def _divides(domain: Box, dx: float) -> bool:
+    return all(abs(round(float(L) / dx) * dx - float(L)) <= 1e-6 * float(L)
+               for L in domain.size)
+
+
+def _suggest_dx(domain: Box, dx: float, axis_length: float, min_count: int = 8):
+    """The largest spacing at most ``dx`` that divides every side of ``domain`` with at
+    least ``min_count`` particles on each (searched among ``axis_length / m``), or None."""
+    shortest = float(min(domain.size))
+    first = max(int(math.ceil(axis_length / dx - 1e-9)), 1)
+    for m in range(first, first + 2000):
+        cand = axis_length / m
+        if shortest / cand >= min_count - 1e-9 and _divides(domain, cand):
+            return cand
+    return None
+
+
 def lattice_counts(domain: Box, dx: float) -> tuple[int, ...]:
     """Particles along each axis; the domain must hold a whole number of ``dx``."""
     counts = []
@@ -348,9 +365,13 @@ def lattice_counts(domain: Box, dx: float) -> tuple[int, ...]:
         length = float(length)
         n = int(round(length / dx))
         if abs(n * dx - length) > 1e-6 * length:
-            raise ValueError(
-                f"dx = {dx:.6g} does not divide the domain's {axis}-length {length:.6g}: "
-                f"choose dx = {length / max(n, 1):.6g} (n = {max(n, 1)})")
+            good = _suggest_dx(domain, dx, length)
+            hint = (f"choose dx = {good:.6g} (it divides every side, with at least 8 "
+                    f"particles on each)" if good is not None else
+                    f"choose a dx that divides every side ({axis}: dx = "
+                    f"{length / max(n, 1):.6g}, n = {max(n, 1)})")
+            raise ValueError(f"dx = {dx:.6g} does not divide the domain's {axis}-length "
+                             f"{length:.6g}: {hint}")
         counts.append(n)
     return tuple(counts)
 

@@ -198,3 +198,8 @@ def test_an_interrupt_wrapped_twice_by_numba_exits_as_an_interrupt(signal_exc, c
     monkeypatch.setattr(cli, "cmd_list", wrapped)
     assert main(["list"]) == code
     assert capsys.readouterr().err == "sphframe: interrupted\n"
+
+
+def test_an_empty_out_is_refused(capsys):
+    assert main(["run", "couette", "--nx", "16", "--quiet", "--out", ""]) == 2
+    assert "--out is empty" in capsys.readouterr().err

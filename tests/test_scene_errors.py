@@ -38,7 +38,11 @@ CASES = {
     "too few on one side": (lambda: scene(domain=Box(1.0, 0.5), dx=0.1),
                             ["dx = 0.1", "10 x 5", "8"]),
     "dx not dividing": (lambda: scene(dx=0.3),
-                        ["dx = 0.3", "does not divide", "x-length 1", "dx = 0.333333"]),
+                        ["dx = 0.3", "does not divide", "x-length 1", "choose dx = 0.125 (it "
+                         "divides every side, with at least 8 particles on each)"]),
+    "dx not dividing a thin 3D box": (
+        lambda: scene(domain=Box(0.04, 0.04, 0.01), dx=0.004),
+        ["z-length 0.01: choose dx = 0.00125"]),     # 0.005 (n = 2) broke the 8-rule
     "negative dx": (lambda: scene(dx=-0.1), ["Scene", "dx = -0.1"]),
     "region outside": (lambda: scene(fluids=two_fluids(Circle((3.0, 3.0), 0.2))),
                        ["Fluid 'oil'", "outside the domain"]),

@@ -162,17 +162,11 @@ def test_an_overflowing_velocity_stops_the_run_instead_of_dividing_by_zero():
     st.v[5] = 1e200
     with pytest.raises(SimulationDiverged, match="time step collapsed"):
         s.choose_step(None, None)
-    m = build(still_box(dt_max=None, initial_velocity=lambda x: np.tile([1e200, 0.0],
-                                                                         (len(x), 1))))
-    sc = make_scheme("balanced")
-    sc.attach(m)
-    sc.prime()
-    f = _Facade(m)
-    r2 = Runner(f, sc)
-    f.runner = r2
-    with pytest.raises(SimulationDiverged, match="time step collapsed"):
-        r2.step()
-    assert m.state.step == 0 and m.state.v[0, 0] == 1e200        # rolled back
+    assert st.step == 1 and st.v[5, 0] == 1e200     # raised before the step changed anything
+    # such a velocity as the initial condition is refused when the scene is built
+    with pytest.raises(ValueError, match=r"initial_velocity gives speeds up to 1e\+200"):
+        build(still_box(dt_max=None, initial_velocity=lambda x: np.tile([1e200, 0.0],
+                                                                        (len(x), 1))))
 
 
 def test_runner_sets_the_time_step_floor_after_the_first_step():
