@@ -450,7 +450,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     from .guards import SimulationDiverged
-    from .interrupt import Terminated
+    from .interrupt import Terminated, interrupt_in
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -484,23 +484,12 @@ def _main(argv) -> int:
         # a Ctrl-C or SIGTERM that lands inside numba (a second one during a step, or one
         # while a kernel is loaded from the cache at start-up) comes back wrapped, maybe
         # more than once
-        cause = _interrupt_in(exc)
+        cause = interrupt_in(exc)
         if cause is not None:
             print("sphframe: interrupted", file=sys.stderr)
             return 143 if isinstance(cause, Terminated) else 130
         raise
 
-
-def _interrupt_in(exc, depth=8):
-    """The KeyboardInterrupt (or Terminated) in the chain of ``exc``'s causes and
-    contexts, if any."""
-    seen = 0
-    while exc is not None and seen < depth:
-        if isinstance(exc, KeyboardInterrupt):
-            return exc
-        exc = exc.__cause__ or exc.__context__
-        seen += 1
-    return None
 
 
 if __name__ == "__main__":  # pragma: no cover

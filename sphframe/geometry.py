@@ -341,12 +341,17 @@ class _Intersection(Shape):
         return np.maximum(ba[0], bb[0]), np.minimum(ba[1], bb[1])
 
 
+#: the fewest particles across any side of a domain (a scene refuses fewer)
+MIN_PARTICLES_ACROSS = 8
+
+
 def _divides(domain: Box, dx: float) -> bool:
     return all(abs(round(float(L) / dx) * dx - float(L)) <= 1e-6 * float(L)
                for L in domain.size)
 
 
-def _suggest_dx(domain: Box, dx: float, axis_length: float, min_count: int = 8):
+def _suggest_dx(domain: Box, dx: float, axis_length: float,
+                min_count: int = MIN_PARTICLES_ACROSS):
     """The largest spacing at most ``dx`` that divides every side of ``domain`` with at
     least ``min_count`` particles on each (searched among ``axis_length / m``), or None."""
     shortest = float(min(domain.size))
@@ -366,8 +371,8 @@ def lattice_counts(domain: Box, dx: float) -> tuple[int, ...]:
         n = int(round(length / dx))
         if abs(n * dx - length) > 1e-6 * length:
             good = _suggest_dx(domain, dx, length)
-            hint = (f"choose dx = {good:.6g} (it divides every side, with at least 8 "
-                    f"particles on each)" if good is not None else
+            hint = (f"choose dx = {good:.6g} (it divides every side, with at least "
+                    f"{MIN_PARTICLES_ACROSS} particles on each)" if good is not None else
                     f"choose a dx that divides every side ({axis}: dx = "
                     f"{length / max(n, 1):.6g}, n = {max(n, 1)})")
             raise ValueError(f"dx = {dx:.6g} does not divide the domain's {axis}-length "

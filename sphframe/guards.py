@@ -48,13 +48,22 @@ SUGGESTIONS = {
 }
 
 
-def likely_cause(dt_reason: str, hint: str = "") -> tuple[str, str]:
-    if hint:
-        return f"time step limited by {dt_reason}", hint
-    for key, text in SUGGESTIONS.items():
-        if dt_reason.startswith(key):
-            return f"time step limited by {dt_reason}", text
-    return f"time step limited by {dt_reason}", "reduce dt_max or cfl"
+def likely_cause(dt_reason: str, hint: str = "", scale: float = 1.0) -> tuple[str, str]:
+    """``(cause, suggestion)`` of a guard stop from the limit that set the step; with
+    every stability limit stretched (``dt_scale`` = ``scale`` > 1) and the step set by one
+    of them (not ``dt_max`` or ``dt_fixed``, which the factor does not touch), that first."""
+    cause = f"time step limited by {dt_reason}"
+    text = hint or next((t for key, t in SUGGESTIONS.items() if dt_reason.startswith(key)),
+                        "reduce dt_max or cfl")
+    if scale > 1.0 and not dt_reason.startswith(("dt_max", "dt_fixed")):
+        cause = f"every stability limit multiplied by dt_scale = {scale:g} ({cause})"
+        text = f"lower dt_scale to 1 or less (the limits hold at 1); {text}"
+    return cause, text
+
+
+def stretched(scene) -> float:
+    """The scene's factor on the stability limits (1 when not set)."""
+    return float(getattr(scene, "dt_scale", None) or 1.0)
 
 
 def check_state(sim) -> None:
@@ -67,12 +76,7 @@ def check_state(sim) -> None:
     p = st.p[:nf]
 
     def fail(check, message, idx=None, cause=None, suggestion=None):
-        c, s = likely_cause(st.dt_reason, st.dt_hint)
-        scale = getattr(sc, "dt_scale", 1.0) or 1.0
-        if scale > 1.0 and sc.dt_fixed is None:
-            # every stability limit was stretched: that, before anything the limit names
-            c = f"every stability limit multiplied by dt_scale = {scale:g} ({c})"
-            s = f"lower dt_scale to 1 or less (the limits hold at 1); {s}"
+        c, s = likely_cause(st.dt_reason, st.dt_hint, stretched(sc))
         kw = {}
         if idx is not None:
             kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),

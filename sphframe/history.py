@@ -259,19 +259,24 @@ class HistoryWriter:
         if not os.path.isdir(folder):
             raise HistoryError(f"cannot write the history file {self.path!r}: the folder "
                                f"{folder!r} does not exist")
+        if os.path.exists(self.path) and os.path.isdir(self.rdir):
+            # an unfinished run's history: live (another writer would number its records
+            # like this one, and the first to end would remove them under the other), or
+            # killed, with records a restart continues from
+            state = run_state(self.path)
+            if state == RUNNING and not _own_records(self.path):
+                raise HistoryError(f"{self.path!r} is being written by another run; "
+                                   f"write this one elsewhere (--out)")
         if mode == "w":
             if os.path.exists(self.path) and os.path.isdir(self.rdir):
-                # an unfinished run's history: live, or killed with records a restart
-                # continues from; a new run does not wipe it in silence
+                # a new run does not wipe a killed run's records in silence
                 state = run_state(self.path)
-                if state == RUNNING:
-                    raise HistoryError(f"{self.path!r} is being written by another run; "
-                                       f"write this one elsewhere (--out)")
                 if state == GONE:
                     raise HistoryError(
                         f"{self.path!r} holds the records of a run that was killed: continue "
                         f"it (--restart {self.path}, Simulation.restart), consolidate it "
-                        f"(sphframe.history.consolidate), or remove it and its "
+                        f"(sphframe.history.consolidate; a sweep's cases: "
+                        f"sphframe.sweep.settle_interrupted), or remove it and its "
                         f"{os.path.basename(self.rdir)} folder for a new run")
             self.fields = sim.saved_fields()
             # a folder of records left by an earlier run at this path goes first, so that
@@ -419,10 +424,12 @@ class HistoryWriter:
         if not self._open:
             return
         self._open = False
+        from .interrupt import interrupt_in
+
         unwinding = sys.exc_info()[1]               # closing while an exception unwinds
         if self.attrs.get("stopped"):
             status = STOPPED
-        elif isinstance(unwinding, KeyboardInterrupt):     # Ctrl-C, SIGTERM
+        elif interrupt_in(unwinding) is not None:   # Ctrl-C, SIGTERM (maybe numba-wrapped)
             status = INTERRUPTED
         elif unwinding is not None:
             status = FAILED                         # an error, named in 'failed'
@@ -431,7 +438,7 @@ class HistoryWriter:
             status = FINISHED
         attrs = dict(self.attrs, run_status=status)
         try:
-            consolidate(self.path, attrs)
+            consolidate(self.path, attrs, force=True)     # the writer itself
         except (OSError, RuntimeError, HistoryError) as exc:
             # the base and the record files stay: the history still reads back whole
             log.warning("could not consolidate %s (%s); its records stay in %s", self.path,
@@ -452,25 +459,36 @@ def _copy_var(dst, name, v, dims=None):
     return out
 
 
+def _own_records(path) -> bool:
+    """Whether the records folder of ``path`` was started by this process (a writer of
+    this process whose consolidation failed, not another live run)."""
+    try:
+        with open(os.path.join(records_dir(path), "writer.json")) as fh:
+            who = json.load(fh)
+    except (OSError, ValueError):
+        return False
+    return who.get("host") == socket.gethostname() and int(who.get("pid", -1)) == os.getpid()
+
+
 def consolidate(path, attrs=None, force=False) -> None:
     """Copy the base and the record files of the history at ``path`` into one netCDF file
     (under a temporary name, then renamed over ``path``), set the global ``attrs``, and
-    remove the records folder. The writer does this when its run ends; after a kill -9 it
-    can be called by hand (``open_history`` reads either form), and the history is then
-    marked ``run_status = "gone"`` (unless ``attrs`` says otherwise). A history whose run
-    is still writing it, or may be (written on another host: :func:`run_state` cannot
-    tell), is refused with a :class:`HistoryError` unless ``force``: removing the records
-    folder under a live writer would lose its later records."""
+    remove the records folder. The writer does this when its run ends (``force``); after
+    a kill -9 it can be called by hand (``open_history`` reads either form), and the
+    history is then marked ``run_status = "gone"`` (unless ``attrs`` says otherwise). A
+    history whose run is still writing it, or may be (written on another host:
+    :func:`run_state` cannot tell), is refused with a :class:`HistoryError` unless
+    ``force``: removing the records folder under a live writer would lose its later
+    records."""
     path = os.fspath(path)
     attrs = dict(attrs or {})
-    if "run_status" not in attrs and os.path.isdir(records_dir(path)):
-        state = run_state(path)
-        if state == RUNNING and not force:
+    if os.path.isdir(records_dir(path)):
+        if not force and run_state(path) == RUNNING:
             raise HistoryError(
                 f"consolidate: {path!r} is still being written (or its writer runs on "
                 f"another host); wait for the run to end, or pass force=True if it is "
                 f"known to be dead")
-        attrs["run_status"] = GONE          # its writer died (or is taken to be dead)
+        attrs.setdefault("run_status", GONE)    # its writer died (or is taken to be dead)
     base, times, files = _parts_of(path)
     views = _views(path)
 
@@ -618,7 +636,8 @@ def run_state(path) -> str:
     """How the run writing ``path`` stands: ``running``; ``gone`` (its records are there
     but the writing process on this host no longer exists: a kill -9); or the
     ``run_status`` of a history whose run has ended (``finished``, ``stopped``,
-    ``interrupted``; ``finished`` for histories older than the attribute)."""
+    ``interrupted``, ``failed``, ``gone``; ``finished`` for histories older than the
+    attribute)."""
     path = os.fspath(path)
     if not os.path.exists(path):
         raise HistoryError(f"no history file at {path!r}")

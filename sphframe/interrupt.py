@@ -49,3 +49,16 @@ def stepping():
     if _steps == 0 and _pending is not None:
         exc, _pending = _pending, None
         raise exc
+
+
+def interrupt_in(exc, depth=8):
+    """The KeyboardInterrupt (or :class:`Terminated`) among ``exc`` and its causes and
+    contexts, if any: numba hands an interrupt that lands inside it back wrapped in a
+    ``SystemError``, maybe more than once."""
+    seen = 0
+    while exc is not None and seen < depth:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        exc = exc.__cause__ or exc.__context__
+        seen += 1
+    return None

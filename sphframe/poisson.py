@@ -924,8 +924,8 @@ class AMGSolver:
                 self._refresh(a)
         except (np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
             self.ml = None
-            raise SolveFailed(self.name, 0, float("nan"), self.rtol,
-                              self.hint or f"the AMG setup failed: {exc}") from exc
+            hint = f"its AMG setup failed: {exc}" + (f"; {self.hint}" if self.hint else "")
+            raise SolveFailed(self.name, 0, float("nan"), self.rtol, hint) from exc
 
     def _finish(self, a, b, x, it, res):
         """After a CG run: a rebuild and a second run if it did not converge, the

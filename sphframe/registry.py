@@ -141,14 +141,21 @@ def _configured(name, kwargs):
                          f"(give it by name alone)")
     try:
         sig = inspect.signature(factory)
-        sig.bind(**kwargs)
-    except TypeError as exc:
-        takes = ", ".join(p.name for p in sig.parameters.values()
-                          if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD))
-        raise ValueError(f"plugin {name!r} cannot take {sorted(kwargs)} ({exc}); it takes "
-                         f"{takes or 'no parameters'}") from None
-    except ValueError:
-        pass                                      # no signature to check: let it decide
+    except (TypeError, ValueError):
+        sig = None                                # no signature to check: let it decide
+    if sig is not None:
+        params = sig.parameters.values()
+        named = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        if not any(p.kind == p.VAR_KEYWORD for p in params):
+            unknown = sorted(set(kwargs) - set(named))
+            if unknown:
+                raise ValueError(f"plugin {name!r} takes no parameter {', '.join(unknown)}; "
+                                 f"its parameters: {', '.join(named) or 'none by name'}")
+        try:
+            sig.bind(**kwargs)
+        except TypeError as exc:
+            raise ValueError(f"plugin {name!r}: {exc} (its parameters: "
+                             f"{', '.join(named) or 'none by name'})") from None
     plugin = factory(**kwargs)
     if not _is_plugin(plugin):
         raise ValueError(f"plugin {name!r} gave {plugin!r}, which is not a plugin (an object "

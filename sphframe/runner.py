@@ -174,7 +174,7 @@ class Runner:
             cause = f"the {exc.name} equation lost conditioning ({why})"
             err = SimulationDiverged(f"{exc.name} solve", st.step + 1, st.t + st.dt, str(exc),
                                      cause=cause,
-                                     suggestion="reduce dt (cfl or dt_max) or refine dx")
+                                     suggestion=_solve_suggestion(self.sim.scene, st))
             self._restore_good()
             raise err from exc
         try:
@@ -324,7 +324,12 @@ class Runner:
             out = tmp
         append = (self.resumed_from is not None
                   and os.path.abspath(os.fspath(out)) == self.resumed_from)
-        writer = HistoryWriter(out, sim, mode="a" if append else "w")
+        try:
+            writer = HistoryWriter(out, sim, mode="a" if append else "w")
+        except BaseException:
+            if tmp is not None:
+                _remove_history(tmp)                # no step, no file
+            raise
         sim.out_path = os.fspath(out)
         self.model.set_threads()
         bar = _Progress(t_end, progress)
@@ -338,8 +343,10 @@ class Runner:
             written = st.step
             self.resumed_from = None
             timers["output"] += time.perf_counter() - t0
-            for next_out in _without_slivers(schedule, st):
+            targets = _Targets(schedule, st)
+            for next_out in targets:
                 while st.t < next_out * (1 - 1e-12):
+                    next_out = targets.merged(next_out)
                     try:
                         with stepping():        # Ctrl-C waits for the step's end
                             self.step(next_out)
@@ -385,35 +392,57 @@ class Runner:
         return ds
 
 
-#: a record time closer than this fraction of the last step to the one after it is merged
-#: into that one (the step between them would be a sliver, see :func:`_without_slivers`)
+def _solve_suggestion(scene, st) -> str:
+    """What to change after an elliptic solve lost conditioning."""
+    from .guards import stretched
+
+    text = "reduce dt (cfl or dt_max) or refine dx"
+    if stretched(scene) > 1.0 and not st.dt_reason.startswith(("dt_max", "dt_fixed")):
+        text = f"lower dt_scale ({stretched(scene):g}) to 1 or less; {text}"
+    return text
+
+
+#: a record time closer than this fraction of the step to the one after it is merged into
+#: that one (the step between them would be a sliver, see :class:`_Targets`)
 SLIVER = 0.05
 
 
-def _without_slivers(schedule, st):
-    """The record times of ``schedule``, except one followed by another less than
-    :data:`SLIVER` of the last step ``st.dt`` later: the step between the two would be a
-    sliver, whose pressure is the divergence left by the last projection divided by that
-    tiny step (a Laplace drop's jump read -17 Pa for 1 Pa, a t_end 3.5e-8 s past a record
-    time), so the run records once, at the later time. A sliver from the start of a leg
-    (a restart to a time a fraction of a step on) cannot be merged and is warned of."""
-    it = iter(schedule)
-    try:
-        t = next(it)
-    except StopIteration:
-        return
-    if st.dt > 0.0 and t - st.t < SLIVER * st.dt:
-        log.warning("the run goes to t = %.10g s, %.3g of a step past t = %.10g s: its one "
-                    "step is a sliver, whose pressure is dominated by the divergence "
-                    "cleaning; run at least a step further", t, (t - st.t) / st.dt, st.t)
-    for after in it:
-        if st.dt > 0.0 and after - t < SLIVER * st.dt:
-            log.info("record at t = %.10g s merged into t = %.10g s (%.3g of a step later)",
-                     t, after, (after - t) / st.dt)
-        else:
+class _Targets:
+    """The record times of ``schedule`` for a run of ``st``, one at a time. A record
+    followed by another less than :data:`SLIVER` of the current step ``st.dt`` later is
+    merged into that one (:meth:`merged`, asked before every step: the step between the two
+    would be a sliver, whose pressure is the divergence left by the last projection divided
+    by that tiny step; a Laplace drop's jump read -17 Pa for 1 Pa, a t_end 3.5e-8 s past a
+    record time), so the run records once, at the later time. A leg that is itself a
+    sliver (a restart to a time a fraction of a step on) cannot be merged and is warned
+    of."""
+
+    def __init__(self, schedule, st):
+        self._it = iter(schedule)
+        self._st = st
+        self._next = next(self._it, None)
+        t = self._next
+        if t is not None and st.dt > 0.0 and t - st.t < SLIVER * st.dt:
+            log.warning("the run goes to t = %.10g s, %.3g of a step past t = %.10g s: its "
+                        "one step is a sliver, whose pressure is dominated by the "
+                        "divergence cleaning; run at least a step further", t,
+                        (t - st.t) / st.dt, st.t)
+
+    def __iter__(self):
+        while self._next is not None:
+            t, self._next = self._next, next(self._it, None)
             yield t
-        t = after
-    yield t
+
+    def merged(self, t):
+        """``t``, or the record after it when that one is a sliver later (then taken off
+        the list)."""
+        st = self._st
+        while (self._next is not None and st.dt > 0.0
+               and self._next - t < SLIVER * st.dt):
+            log.info("record at t = %.10g s merged into t = %.10g s (%.3g of a step later)",
+                     t, self._next, (self._next - t) / st.dt)
+            t, self._next = self._next, next(self._it, None)
+        return t
 
 
 def _remove_history(path) -> None:

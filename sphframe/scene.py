@@ -9,10 +9,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import registry
-from .geometry import AXES, SIDES, Box, Shape, lattice, lattice_counts, sides_for
+from .geometry import (
+    AXES,
+    MIN_PARTICLES_ACROSS,
+    SIDES,
+    Box,
+    Shape,
+    lattice,
+    lattice_counts,
+    sides_for,
+)
 from .kernel import H_FACTOR
 
-MIN_PARTICLES_ACROSS = 8
 #: what a boundary plugin claims a side as (hook ``sph_sides``)
 SIDE_KINDS = ("wall", "periodic")
 

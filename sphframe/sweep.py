@@ -283,9 +283,9 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
     if both:
         raise ValueError(f"sweep: {', '.join(both)} both swept and fixed (--param and --set); "
                          f"give each parameter one way")
-    if not (isinstance(plot_t_star, (int, float)) and math.isfinite(plot_t_star)
-            and plot_t_star >= 0):
-        raise ValueError(f"sweep: plot_t_star = {plot_t_star!r} must be a time >= 0")
+    from .scene import check_number
+
+    plot_t_star = check_number("sweep", "plot_t_star", plot_t_star, lo=0.0)
     workers = int(workers)
     if workers < 1:
         raise ValueError(f"sweep: workers = {workers} must be >= 1")
@@ -348,8 +348,13 @@ def run_sweep(case, params, out="sweep.nc", nx=None, t_end=None, fixed=None, ref
             # with no writer; consolidate those, marked interrupted, so nothing written is
             # lost and each reads (and restarts) as one file. (The nannies' warnings that
             # they kill a busy worker say what was asked for: not shown.)
-            logging.getLogger("distributed.nanny").setLevel(logging.ERROR)
-            _shut(client, cluster)
+            nanny = logging.getLogger("distributed.nanny")
+            level = nanny.level
+            nanny.setLevel(logging.ERROR)
+            try:
+                _shut(client, cluster)
+            finally:
+                nanny.setLevel(level)
             settle_interrupted([path for _, path in futs.values()])
             raise
         client.close()
@@ -387,29 +392,36 @@ def _shut(client, cluster) -> None:
 
 def settle_interrupted(paths, wait=10.0) -> list[str]:
     """Consolidate, marked ``interrupted``, each history in ``paths`` whose writer has
-    gone (a sweep's worker killed with its cluster); a writer still alive is given up to
-    ``wait`` seconds to go, then left alone with a warning. Returns the paths settled."""
+    gone (a sweep's worker killed with its cluster); writers still alive are given up to
+    ``wait`` seconds in all to go, then left alone with a warning. A records folder
+    without its history (a worker killed before the file's first write) is removed. Never
+    raises: it runs while an interrupt unwinds. Returns the paths settled."""
+    import shutil
+
     from .history import GONE, INTERRUPTED, RUNNING, consolidate, records_dir, run_state
 
+    deadline = time.monotonic() + wait
     settled = []
     for path in paths:
-        if not os.path.isdir(records_dir(path)):
-            continue
-        t0 = time.monotonic()
-        state = run_state(path)
-        while state == RUNNING and time.monotonic() - t0 < wait:
-            time.sleep(0.1)
-            state = run_state(path) if os.path.isdir(records_dir(path)) else None
-        if state == GONE:
-            try:
-                consolidate(path, {"run_status": INTERRUPTED})
+        rdir = records_dir(path)
+        try:
+            if not os.path.isdir(rdir):
+                continue
+            if not os.path.exists(path):
+                shutil.rmtree(rdir, ignore_errors=True)     # nothing was written yet
+                continue
+            state = run_state(path)
+            while state == RUNNING and time.monotonic() < deadline:
+                time.sleep(0.1)
+                state = run_state(path) if os.path.isdir(rdir) else None
+            if state == GONE:
+                consolidate(path, {"run_status": INTERRUPTED}, force=True)
                 settled.append(path)
-            except (OSError, ValueError) as exc:
-                log.warning("sweep: could not consolidate %s (%s); its records stay", path,
-                            exc)
-        elif state == RUNNING:
-            log.warning("sweep: %s is still being written by a worker; its records stay "
-                        "until that run ends", path)
+            elif state == RUNNING:
+                log.warning("sweep: %s is still being written by a worker; its records stay "
+                            "until that run ends", path)
+        except (OSError, RuntimeError, ValueError) as exc:     # HistoryError included
+            log.warning("sweep: could not settle %s (%s); its records stay", path, exc)
     return settled
 
 

@@ -10,8 +10,9 @@ or ``WAYLAND_DISPLAY`` on Linux, a non-interactive backend, or ``out`` given) it
 image viewer never reads half of it).
 
 It ends with the run, as the writer marks it (:func:`sphframe.history.run_state`):
-``finished`` (status 0), ``stopped`` by a guard, ``interrupted``, or ``gone`` (the writing
-process died, e.g. kill -9) (status 3), after drawing the last records; or after
+``finished`` (status 0), ``stopped`` by a guard, ``interrupted``, ``failed`` (an error), or
+``gone`` (the writing process died, e.g. kill -9) (status 3), after drawing the last
+records; or after
 ``timeout`` seconds without a new record while the run still looks alive (status 1);
 closing the window stops watching (status 0). The run itself is never touched.
 """

@@ -167,7 +167,7 @@ def test_run_adds_a_configured_plugin_and_names_a_wrong_parameter(tmp_path, caps
     assert main(["run", "couette", "--nx", "16", "--t-end", "0.005", "--quiet", "--out",
                  str(tmp_path / "b.nc"), "--plugin", '["gravity", {"gee": 1}]']) == 2
     err = capsys.readouterr().err
-    assert "plugin 'gravity' cannot take ['gee']" in err and "it takes g" in err
+    assert "plugin 'gravity' takes no parameter gee; its parameters: g" in err
     assert err.count("\n") == 1
     assert main(["run", "couette", "--nx", "16", "--quiet", "--plugin", "[gravity]"]) == 2
     assert "is not valid JSON" in capsys.readouterr().err

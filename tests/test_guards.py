@@ -242,6 +242,11 @@ def test_a_run_without_a_file_that_fails_at_its_start_leaves_no_temporary(tmp_pa
                                                             "boundaries", "dt_max")},
                             "physics": [*sc.physics, Clash()]})).run(0.01)
     assert set(glob.glob(os.path.join(tempfile.gettempdir(), "sphframe-*.nc"))) == before
+    # a guard stop keeps its temporary history, and its diagnosis names it
+    with pytest.raises(SimulationDiverged) as e:
+        Simulation(_pushed(2, None, 3), threads=1).run(0.1, output_every=0.01)
+    kept = set(glob.glob(os.path.join(tempfile.gettempdir(), "sphframe-*.nc"))) - before
+    assert len(kept) == 1 and kept.pop() in str(e.value)
 
 
 def test_a_guard_stop_under_stretched_limits_names_dt_scale():

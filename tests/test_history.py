@@ -274,7 +274,7 @@ def test_consolidating_a_killed_run_gives_the_single_file(live):
 
     path, rdir = live
     before = open_history(path, load=True)
-    consolidate(path, {"run_status": "interrupted"})
+    consolidate(path, {"run_status": "interrupted"}, force=True)   # its writer: this process
     assert not rdir.exists()
     with xr.open_dataset(path) as ds:
         xr.testing.assert_equal(ds.load().drop_attrs(), before.drop_attrs())
@@ -286,7 +286,7 @@ def test_live_dataset_still_reads_after_the_run_consolidated(live):
 
     path, rdir = live
     ds = open_history(path)                  # lazy: particle variables not read yet
-    consolidate(path, {"run_status": "finished"})      # as the writer does at the run's end
+    consolidate(path, {"run_status": "finished"}, force=True)   # as the writer does at its end
     assert not rdir.exists()
     with open_history(path) as whole:
         np.testing.assert_array_equal(ds.position.values, whole.position.values)

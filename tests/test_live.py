@@ -139,6 +139,12 @@ def test_consolidate_by_hand_refuses_a_live_run_and_marks_a_dead_one(tmp_path):
             consolidate(path)
         assert settle_interrupted([str(path)], wait=0.2) == []      # left alone, too
         assert os.path.isdir(records_dir(path))
+        # nor does a restart append to it: two writers would number their records alike
+        from test_history import tiny_scene
+
+        sim = Simulation(tiny_scene(), threads=1).restart(path)
+        with pytest.raises(HistoryError, match="is being written by another run"):
+            sim.run(sim.state.t + 0.004, 0.004, out=path)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     finally:
@@ -155,8 +161,6 @@ def test_consolidate_by_hand_refuses_a_live_run_and_marks_a_dead_one(tmp_path):
     ds = open_history(path, load=True)
     assert check_whole(ds) == n and ds.attrs["run_status"] == "gone"
     # a new run to the killed run's file is refused: its records would be wiped
-    from test_history import tiny_scene
-
     with pytest.raises(HistoryError, match="holds the records of a run that was killed"):
         Simulation(tiny_scene(), threads=1).run(0.004, 0.004, out=other)
     assert len([f for f in os.listdir(records_dir(other)) if f.startswith("r")]) == n
@@ -164,6 +168,12 @@ def test_consolidate_by_hand_refuses_a_live_run_and_marks_a_dead_one(tmp_path):
     assert settle_interrupted([str(other)]) == [str(other)]
     assert run_state(other) == "interrupted"
     assert open_history(other, load=True).sizes["time"] == n
+    # a worker killed before its file's first write leaves a folder alone: removed, and
+    # settling never raises while an interrupt unwinds
+    lone = tmp_path / "lone.nc"
+    os.makedirs(records_dir(lone))
+    assert settle_interrupted([str(lone), str(tmp_path / "none.nc")]) == []
+    assert not os.path.exists(records_dir(lone))
 
 
 def test_watch_without_display_writes_a_png_per_record_and_ends_with_the_run(

@@ -168,6 +168,10 @@ def test_a_record_a_sliver_before_the_end_is_merged_into_it(tmp_path, caplog):
     assert list(ds.step.values) == list(whole.step.values)
     np.testing.assert_allclose(ds.pressure.values[-1], whole.pressure.values[-1],
                                atol=1e-6 * np.abs(whole.pressure.values[-1]).max())
+    # the sliver between the first two records, decided after the first step
+    one = Simulation(couette_scene()).run(oe + 1e-9, oe, out=tmp_path / "c.nc")
+    np.testing.assert_allclose(one.time.values, [0.0, oe + 1e-9], atol=1e-15)
+    assert one.dt.values[-1] > 0.5 * one.dt.values[1]
     sim = Simulation(couette_scene()).restart(tmp_path / "a.nc")
     with caplog.at_level(logging.WARNING, logger="sphframe"):
         sim.run(2 * oe + 2e-9, oe, out=tmp_path / "a.nc")
@@ -213,6 +217,23 @@ def test_a_leg_after_a_stop_drops_its_diagnosis_and_an_error_is_failed(tmp_path)
     with netCDF4.Dataset(out) as nc:
         assert nc.run_status == "failed"
         assert nc.failed == "RuntimeError: the plugin's own bug"
+
+    class Wrapped(Plugin):                  # an interrupt as numba hands it back
+        name = "wrapped"
+
+        @hookimpl
+        def sph_after_step(self, state):
+            if state.step == 2:
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt:
+                    raise SystemError("returned a result with an exception set")  # noqa: B904
+
+    with pytest.raises(SystemError):
+        Simulation(dataclasses.replace(sc, physics=[*sc.physics, Wrapped()])).run(
+            0.01, out=out)
+    with netCDF4.Dataset(out) as nc:
+        assert nc.run_status == "interrupted" and "failed" not in nc.ncattrs()
 
 
 def test_a_history_without_a_record_is_refused_for_what_it_is(tmp_path):

@@ -156,14 +156,15 @@ def test_runner_rolls_back_a_failed_step(how, check):
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_an_overflowing_velocity_stops_the_run_instead_of_dividing_by_zero():
     """A velocity so large that |v|^2 overflows gives a zero CFL step: a guard trip
-    (rolled back), not a ZeroDivisionError from inside the step."""
+    (rolled back to the state before the step), not a ZeroDivisionError from inside the
+    step; as an initial condition it is refused when the scene is built."""
     r, s, st = _runner()
     r.step()
     st.v[5] = 1e200
+    x = st.x.copy()
     with pytest.raises(SimulationDiverged, match="time step collapsed"):
-        s.choose_step(None, None)
-    assert st.step == 1 and st.v[5, 0] == 1e200     # raised before the step changed anything
-    # such a velocity as the initial condition is refused when the scene is built
+        r.step()
+    assert st.step == 1 and st.v[5, 0] == 1e200 and np.array_equal(st.x, x)
     with pytest.raises(ValueError, match=r"initial_velocity gives speeds up to 1e\+200"):
         build(still_box(dt_max=None, initial_velocity=lambda x: np.tile([1e200, 0.0],
                                                                         (len(x), 1))))

@@ -205,7 +205,7 @@ def test_a_parameter_both_swept_and_fixed_is_refused_before_any_run(tmp_path):
     with pytest.raises(ValueError, match="sweep: gamma both swept and fixed"):
         run_sweep("laplace", {"gamma": [0.1, 0.2]}, fixed={"gamma": 0.3},
                   out=tmp_path / "s.nc", synchronous=True)
-    with pytest.raises(ValueError, match="plot_t_star = nan must be a time"):
+    with pytest.raises(ValueError, match="sweep: plot_t_star must be finite"):
         run_sweep("laplace", {"gamma": [0.1]}, out=tmp_path / "s.nc", synchronous=True,
                   plot_t_star=float("nan"))
     assert not (tmp_path / "s-runs").exists()

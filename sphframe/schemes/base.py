@@ -163,7 +163,7 @@ class Scheme:
         """Stop with the plugin whose ``sph_forces`` made the acceleration NaN or inf
         (each is called again, alone, into a scratch array: the run stops here and goes
         back to its last good step, so a second call changes nothing that is kept)."""
-        from ..guards import SimulationDiverged, likely_cause
+        from ..guards import SimulationDiverged, likely_cause, stretched
         from ..registry import BUILTINS
 
         st = self.state
@@ -181,7 +181,7 @@ class Scheme:
                else "the forces together (no plugin alone)")
         if all(c in BUILTINS for c in culprits):
             # the built-in physics blew up: the state went bad, and the step is the suspect
-            cause, suggestion = likely_cause(st.dt_reason, st.dt_hint)
+            cause, suggestion = likely_cause(st.dt_reason, st.dt_hint, stretched(self.scene))
         else:
             cause = "that plugin's force (or a field it reads) is not finite"
             suggestion = "check the plugin's inputs and formula"
