@@ -48,22 +48,24 @@ SUGGESTIONS = {
 }
 
 
+def stretched(scene, dt_reason: str) -> float:
+    """The scene's factor on the stability limits when it set the step (``dt_scale`` > 1
+    and the step from one of those limits, not ``dt_max`` or ``dt_fixed``, which the factor
+    does not touch); 1 otherwise."""
+    scale = float(getattr(scene, "dt_scale", None) or 1.0)
+    return scale if scale > 1.0 and not dt_reason.startswith(("dt_max", "dt_fixed")) else 1.0
+
+
 def likely_cause(dt_reason: str, hint: str = "", scale: float = 1.0) -> tuple[str, str]:
-    """``(cause, suggestion)`` of a guard stop from the limit that set the step; with
-    every stability limit stretched (``dt_scale`` = ``scale`` > 1) and the step set by one
-    of them (not ``dt_max`` or ``dt_fixed``, which the factor does not touch), that first."""
+    """``(cause, suggestion)`` of a guard stop from the limit that set the step; with the
+    limits stretched by ``scale`` > 1 (:func:`stretched`), that first."""
     cause = f"time step limited by {dt_reason}"
     text = hint or next((t for key, t in SUGGESTIONS.items() if dt_reason.startswith(key)),
                         "reduce dt_max or cfl")
-    if scale > 1.0 and not dt_reason.startswith(("dt_max", "dt_fixed")):
+    if scale > 1.0:
         cause = f"every stability limit multiplied by dt_scale = {scale:g} ({cause})"
         text = f"lower dt_scale to 1 or less (the limits hold at 1); {text}"
     return cause, text
-
-
-def stretched(scene) -> float:
-    """The scene's factor on the stability limits (1 when not set)."""
-    return float(getattr(scene, "dt_scale", None) or 1.0)
 
 
 def check_state(sim) -> None:
@@ -76,7 +78,7 @@ def check_state(sim) -> None:
     p = st.p[:nf]
 
     def fail(check, message, idx=None, cause=None, suggestion=None):
-        c, s = likely_cause(st.dt_reason, st.dt_hint, stretched(sc))
+        c, s = likely_cause(st.dt_reason, st.dt_hint, stretched(sc, st.dt_reason))
         kw = {}
         if idx is not None:
             kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),

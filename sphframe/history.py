@@ -259,25 +259,22 @@ class HistoryWriter:
         if not os.path.isdir(folder):
             raise HistoryError(f"cannot write the history file {self.path!r}: the folder "
                                f"{folder!r} does not exist")
-        if os.path.exists(self.path) and os.path.isdir(self.rdir):
-            # an unfinished run's history: live (another writer would number its records
-            # like this one, and the first to end would remove them under the other), or
-            # killed, with records a restart continues from
-            state = run_state(self.path)
-            if state == RUNNING and not _own_records(self.path):
-                raise HistoryError(f"{self.path!r} is being written by another run; "
-                                   f"write this one elsewhere (--out)")
+        # an unfinished run's history: live (another writer would number its records like
+        # this one, and the first to end would remove them under the other), or killed,
+        # with records a restart continues from (a new run does not wipe them in silence)
+        state = (run_state(self.path) if os.path.exists(self.path) and
+                 os.path.isdir(self.rdir) else None)
+        if state == RUNNING and not _own_records(self.path):
+            raise HistoryError(f"{self.path!r} is being written by another run; write this "
+                               f"one elsewhere (--out)")
         if mode == "w":
-            if os.path.exists(self.path) and os.path.isdir(self.rdir):
-                # a new run does not wipe a killed run's records in silence
-                state = run_state(self.path)
-                if state == GONE:
-                    raise HistoryError(
-                        f"{self.path!r} holds the records of a run that was killed: continue "
-                        f"it (--restart {self.path}, Simulation.restart), consolidate it "
-                        f"(sphframe.history.consolidate; a sweep's cases: "
-                        f"sphframe.sweep.settle_interrupted), or remove it and its "
-                        f"{os.path.basename(self.rdir)} folder for a new run")
+            if state == GONE:
+                raise HistoryError(
+                    f"{self.path!r} holds the records of a run that was killed: continue it "
+                    f"(--restart {self.path}, Simulation.restart), consolidate it "
+                    f"(sphframe.history.consolidate; a sweep's cases: "
+                    f"sphframe.sweep.settle_interrupted), or remove it and its "
+                    f"{os.path.basename(self.rdir)} folder for a new run")
             self.fields = sim.saved_fields()
             # a folder of records left by an earlier run at this path goes first, so that
             # no reader can pair the new base with old records
@@ -459,14 +456,20 @@ def _copy_var(dst, name, v, dims=None):
     return out
 
 
+def _writer_of(path):
+    """Who writes the records of ``path`` (``writer.json``: pid, host), or None when the
+    folder holds no readable note (being created, or gone)."""
+    try:
+        with open(os.path.join(records_dir(path), "writer.json")) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
 def _own_records(path) -> bool:
     """Whether the records folder of ``path`` was started by this process (a writer of
     this process whose consolidation failed, not another live run)."""
-    try:
-        with open(os.path.join(records_dir(path), "writer.json")) as fh:
-            who = json.load(fh)
-    except (OSError, ValueError):
-        return False
+    who = _writer_of(path) or {}
     return who.get("host") == socket.gethostname() and int(who.get("pid", -1)) == os.getpid()
 
 
@@ -643,10 +646,8 @@ def run_state(path) -> str:
         raise HistoryError(f"no history file at {path!r}")
     rdir = records_dir(path)
     if os.path.isdir(rdir):
-        try:
-            with open(os.path.join(rdir, "writer.json")) as fh:
-                who = json.load(fh)
-        except (FileNotFoundError, ValueError):
+        who = _writer_of(path)
+        if who is None:
             return RUNNING                           # just being created
         if who.get("host") == socket.gethostname() and not _alive(int(who.get("pid", -1))):
             # the folder may have been removed by the writer's end meanwhile

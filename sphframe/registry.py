@@ -129,34 +129,40 @@ def _construct(name, factory):
     return factory()
 
 
-def _configured(name, kwargs):
-    """The plugin ``name`` built with ``kwargs`` (a ``(name, {parameter: value})`` entry,
-    the form a JSON list on the command line can give); a parameter it does not take is a
-    ValueError naming the plugin and what it takes."""
+def _by_name(name, kwargs=None):
+    """The plugin ``name`` (an installed one or a built-in), built with ``kwargs`` when
+    given (a ``(name, {parameter: value})`` entry, the form a JSON list on the command
+    line can give): a parameter it does not take, or one it needs and lacks, is a
+    ValueError naming the plugin and its parameters."""
     import inspect
 
     factory = _load_factory(name)
     if not callable(factory):
-        raise ValueError(f"plugin {name!r} is an object, not a class: it takes no parameters "
-                         f"(give it by name alone)")
-    try:
-        sig = inspect.signature(factory)
-    except (TypeError, ValueError):
-        sig = None                                # no signature to check: let it decide
-    if sig is not None:
-        params = sig.parameters.values()
-        named = [p.name for p in params if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
-        if not any(p.kind == p.VAR_KEYWORD for p in params):
-            unknown = sorted(set(kwargs) - set(named))
-            if unknown:
-                raise ValueError(f"plugin {name!r} takes no parameter {', '.join(unknown)}; "
-                                 f"its parameters: {', '.join(named) or 'none by name'}")
+        if kwargs:
+            raise ValueError(f"plugin {name!r} is an object, not a class: it takes no "
+                             f"parameters (give it by name alone)")
+        plugin = factory
+    elif not kwargs:
+        plugin = _construct(name, factory)
+    else:
         try:
-            sig.bind(**kwargs)
-        except TypeError as exc:
-            raise ValueError(f"plugin {name!r}: {exc} (its parameters: "
-                             f"{', '.join(named) or 'none by name'})") from None
-    plugin = factory(**kwargs)
+            sig = inspect.signature(factory)
+        except (TypeError, ValueError):
+            sig = None                            # no signature to check: let it decide
+        if sig is not None:
+            params = sig.parameters.values()
+            named = [q.name for q in params
+                     if q.kind in (q.POSITIONAL_OR_KEYWORD, q.KEYWORD_ONLY)]
+            takes = ", ".join(named) or "none by name"
+            unknown = sorted(set(kwargs) - set(named))
+            if unknown and not any(q.kind == q.VAR_KEYWORD for q in params):
+                raise ValueError(f"plugin {name!r} takes no parameter {', '.join(unknown)}; "
+                                 f"its parameters: {takes}")
+            try:
+                sig.bind(**kwargs)
+            except TypeError as exc:
+                raise ValueError(f"plugin {name!r}: {exc} (its parameters: {takes})") from None
+        plugin = factory(**kwargs)
     if not _is_plugin(plugin):
         raise ValueError(f"plugin {name!r} gave {plugin!r}, which is not a plugin (an object "
                          f"with @hookimpl sph_* methods)")
@@ -168,14 +174,9 @@ def resolve(spec):
     or a plugin instance) into an instance."""
     if (isinstance(spec, (tuple, list)) and len(spec) == 2 and isinstance(spec[0], str)
             and isinstance(spec[1], dict)):
-        return _configured(spec[0], spec[1])
+        return _by_name(spec[0], spec[1])
     if isinstance(spec, str):
-        factory = _load_factory(spec)
-        plugin = _construct(spec, factory) if callable(factory) else factory
-        if not _is_plugin(plugin):
-            raise ValueError(f"plugin {spec!r} gave {plugin!r}, which is not a plugin (an "
-                             f"object with @hookimpl sph_* methods)")
-        return plugin
+        return _by_name(spec)
     if isinstance(spec, type):
         return _construct(spec.__name__, spec)
     if spec is None:

@@ -397,9 +397,8 @@ def _solve_suggestion(scene, st) -> str:
     from .guards import stretched
 
     text = "reduce dt (cfl or dt_max) or refine dx"
-    if stretched(scene) > 1.0 and not st.dt_reason.startswith(("dt_max", "dt_fixed")):
-        text = f"lower dt_scale ({stretched(scene):g}) to 1 or less; {text}"
-    return text
+    scale = stretched(scene, st.dt_reason)
+    return f"lower dt_scale ({scale:g}) to 1 or less; {text}" if scale > 1.0 else text
 
 
 #: a record time closer than this fraction of the step to the one after it is merged into

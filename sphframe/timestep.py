@@ -36,12 +36,13 @@ def limit_mistake(lim) -> str:
                 f"for none")
     dt, reason = lim[0], lim[1]
     if dt is not None:
+        number = f"returned dt = {dt!r} for {reason!r}; a limit's dt is a number of seconds"
+        if isinstance(dt, (str, bytes)):
+            return number
         try:
-            if isinstance(dt, (str, bytes)):
-                raise TypeError
             dt = float(dt)
         except (TypeError, ValueError):
-            return f"returned dt = {lim[0]!r} for {reason!r}; a limit's dt is a number of seconds"
+            return number
     if dt is not None and dt <= 0.0:
         # a finite limit of zero or less is a plugin's bug (None or inf: no limit; NaN, from
         # a state gone bad, is left to the guards, which say why)

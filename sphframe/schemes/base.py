@@ -181,7 +181,8 @@ class Scheme:
                else "the forces together (no plugin alone)")
         if all(c in BUILTINS for c in culprits):
             # the built-in physics blew up: the state went bad, and the step is the suspect
-            cause, suggestion = likely_cause(st.dt_reason, st.dt_hint, stretched(self.scene))
+            cause, suggestion = likely_cause(st.dt_reason, st.dt_hint,
+                                             stretched(self.scene, st.dt_reason))
         else:
             cause = "that plugin's force (or a field it reads) is not finite"
             suggestion = "check the plugin's inputs and formula"
