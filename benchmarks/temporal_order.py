@@ -22,6 +22,14 @@ those of a circle.)
 
 Prints per scheme the differences, the orders between consecutive steps and their
 least-squares slope; wall times are on whatever load the machine has (given beside).
+
+``--sensitivity EPS ...`` (taylor-green) measures how fast the particles forget a
+perturbation: two runs at the finest step, one of them with the step multiplied by
+``1 + EPS``, compared particle by particle and as fields at ten times up to t = 0.5
+(``sensitivity``: one row per EPS), with the e-folding rate of the particle difference
+between the first time and the time it stops growing. A perturbation that grows by many
+orders of magnitude before t = 0.5 sets a floor under any step study: a time error is a
+perturbation too.
 """
 
 from __future__ import annotations
@@ -77,6 +85,36 @@ def run(case, scheme, nx, dt):
     return out, sim.state.step, time.perf_counter() - t0
 
 
+def sensitivity(scheme, nx, dt, eps, times):
+    """Particle and field differences between a run at ``dt`` and one at ``dt (1 + eps)``
+    at each of ``times`` (taylor-green), and the e-folding rate of the particle one."""
+    from sphframe import Simulation, cases
+
+    def states(step):
+        sc = cases.get("taylor-green").scene(nx)
+        sc.dt_fixed = step
+        sim = Simulation(sc, threads=1, scheme=scheme)
+        out = []
+        for t in times:
+            while sim.state.t < t * (1 - 1e-12):
+                sim.step(t)
+            out.append((sim.state.fluid_by_id("x"), sim.state.fluid_by_id("v")))
+        return out
+
+    a, b = states(dt), states(dt * (1 + eps))
+    part = [l1(vb, va) for (_, va), (_, vb) in zip(a, b, strict=True)]
+    field = [l1(fourier_grid(xb, vb), fourier_grid(xa, va))
+             for (xa, va), (xb, vb) in zip(a, b, strict=True)]
+    # the growth rate up to the largest difference (after it the difference saturates)
+    k = int(np.argmax(part))
+    rate = (float(np.log(part[k] / part[0]) / (times[k] - times[0]))
+            if k > 0 and part[0] > 0 else float("nan"))
+    return {"eps": eps, "dt": dt, "times": list(times),
+            "particle": [float(f"{e:.4g}") for e in part],
+            "field": [float(f"{e:.4g}") for e in field],
+            "growth_rate_per_s": round(rate, 2)}
+
+
 def differences(case, runs, ref):
     if case == "taylor-green":
         xr, vr = ref
@@ -103,6 +141,9 @@ def main(argv=None):
     p.add_argument("--ref", type=float, default=None, help="the reference's step (s)")
     p.add_argument("--floor", action="store_true",
                    help="also run a step 0.8 %% off the reference's (the noise floor)")
+    p.add_argument("--sensitivity", type=float, nargs="+", default=None, metavar="EPS",
+                   help="taylor-green: instead of the study, the growth of a relative "
+                        "perturbation EPS of the finest step (e.g. 1e-10 1e-3)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
     args = p.parse_args(argv)
     import numba
@@ -122,9 +163,26 @@ def main(argv=None):
         if args.ref is not None:
             cfg["ref"] = check_number("temporal_order", "--ref", args.ref, lo=0.0,
                                       lo_open=True)
+        if args.sensitivity is not None:
+            if args.case != "taylor-green":
+                raise ValueError("--sensitivity is measured on taylor-green only")
+            for e in args.sensitivity:
+                check_number("temporal_order", "--sensitivity", e, lo=0.0, lo_open=True,
+                             hi=0.1)
     except ValueError as exc:
         p.error(str(exc))
     numba.set_num_threads(1)
+    if args.sensitivity is not None:
+        times = [0.05 * k for k in range(1, 11)]
+        for scheme in args.scheme:
+            for eps in args.sensitivity:
+                out = {"case": args.case, "scheme": scheme, "nx": cfg["nx"],
+                       "sensitivity": sensitivity(scheme, cfg["nx"], cfg["dts"][-1], eps,
+                                                  times),
+                       "load": round(os.getloadavg()[0], 2)}
+                print(json.dumps(out) if args.json else
+                      "\n".join(f"{k}: {v}" for k, v in out.items()), flush=True)
+        return 0
     for scheme in args.scheme:
         ref, ref_steps, ref_wall = run(args.case, scheme, cfg["nx"], cfg["ref"])
         res = [run(args.case, scheme, cfg["nx"], dt) for dt in cfg["dts"]]

@@ -177,3 +177,27 @@ def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
 def test_static_benchmarks_reject_bad_options_before_running(name, args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")):
         _bench(name).main(args)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--case", "square-drop", "--sensitivity", "1e-6"], "taylor-green only"),
+    (["--sensitivity", "0"], "--sensitivity = 0.0 is out of range (0, 0.1]"),
+    (["--sensitivity", "0.5"], "--sensitivity = 0.5 is out of range (0, 0.1]"),
+])
+def test_temporal_order_rejects_bad_sensitivity_before_running(args, needle, capsys):
+    with pytest.raises(SystemExit):
+        _bench("temporal_order").main(args)
+    assert needle in capsys.readouterr().err
+
+
+def test_a_perturbed_step_moves_the_particles_in_proportion_at_first():
+    """benchmarks/temporal_order.py --sensitivity: at early times the difference two runs
+    get from steps 1 + eps apart is linear in eps (here 1e-8 and 1e-6 a hundred times
+    apart, within a factor 2), and nonzero (the measure sees the perturbation)."""
+    mod = _bench("temporal_order")
+    small = mod.sensitivity("ipc2", 20, 0.005, 1e-8, [0.02, 0.04])
+    large = mod.sensitivity("ipc2", 20, 0.005, 1e-6, [0.02, 0.04])
+    for k in range(2):
+        assert small["particle"][k] > 0.0
+        ratio = large["particle"][k] / small["particle"][k]
+        assert 50.0 < ratio < 200.0, (k, ratio)
