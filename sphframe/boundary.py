@@ -12,7 +12,11 @@ conditions of its own fields on the wall sides (hook ``sph_boundary_conditions``
 * :data:`INSULATED` (``Neumann(0)``): zero flux; a wall side a plugin does not name is
   insulated for its field;
 * :class:`Slip` ``(value)``, vector fields only: the normal component takes the wall's
-  (Dirichlet), the tangential components have zero flux (a free-slip wall).
+  (Dirichlet), the tangential components have zero flux (a free-slip wall). The
+  Laplacian takes a Slip side as a mirror: the images of the particles in front of it
+  (tangential velocity kept, normal part reversed relative to the wall's) stand in for
+  its wall particles, so a tangential velocity varying along the wall keeps its
+  curvature (:func:`sphframe.pairs._laplacian_rows`).
 
 The core resolves the conditions to the boundary particles once, at the build
 (:func:`resolve`), into a :class:`BoundaryCondition` per field that the operators of
@@ -34,6 +38,7 @@ and ``d_b`` the wall particle's depth behind it, a Dirichlet pair sees
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -103,6 +108,20 @@ class BoundaryCondition:
     @property
     def sides(self) -> dict:
         return dict(self.stated)
+
+    @cached_property
+    def slip_planes(self):
+        """``(normal (P, dim), offset (P,), value (P, m))``: the planes of the Slip sides
+        (inward normal, ``n . x_plane``, the wall's velocity), one row per side."""
+        sel = np.flatnonzero(self.kind == SLIP)
+        dim = self.normal.shape[1]
+        m = self.value.shape[1]
+        if sel.size == 0:
+            return np.zeros((0, dim)), np.zeros(0), np.zeros((0, m))
+        _, first = np.unique(self.side[sel], return_index=True)
+        rows = sel[np.sort(first)]
+        return (np.ascontiguousarray(self.normal[rows]), np.ascontiguousarray(self.offset[rows]),
+                np.ascontiguousarray(self.value[rows]))
 
 
 def check_condition(owner: str, field: str, side: str, cond, components: int) -> None:

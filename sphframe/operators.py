@@ -222,12 +222,16 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
         g = gradient(state, nbrs, phi, work)
         grad = g.reshape(g.shape[0], u.shape[1], state.dim)
     rows = NONE if (row_coef is None or not consistent) else np.asarray(row_coef, dtype=float)
-    pairs.laplacian(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+    slip = _slip(bc, nbrs, "laplacian")
+    if slip is not NO_SLIP and not fused:
+        raise ValueError("laplacian: a field with a Slip wall (a velocity at a free-slip "
+                         "side) takes the plain form, consistent=False")
+    pairs.laplacian_slip(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
                     state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
                     normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, grad,
                     rows, res.reshape(res.shape[0], u.shape[1]), NONE if rate is None else rate,
-                    vals, mode)
+                    vals, mode, slip)
     if rate is not None and not fused:
         laplacian_rate(state, nbrs, rate, coef=coef, bc=bc, norm=norm, divide=divide,
                        floor=floor)
@@ -251,9 +255,10 @@ def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", d
     res = _rows(state, out, ())
     kind, _, normal, offset = _bc_arrays(bc)
     div = NONE if divide is None else np.asarray(divide, dtype=float)
-    pairs.laplacian_rate(nbrs.offsets, nbrs.j, nbrs.f, state.vol, state.x,
-                         _pair_array(coef, nbrs, "laplacian_rate"), state.n_fluid, kind,
-                         normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div, res)
+    pairs.laplacian_rate(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+                         state.x, _pair_array(coef, nbrs, "laplacian_rate"), state.n_fluid,
+                         kind, normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div,
+                         res, _slip(bc, nbrs, "laplacian_rate"))
     return res
 
 
@@ -261,6 +266,24 @@ def _bc_arrays(bc):
     if bc is None:
         return NONE_KIND, NONE_2D, NONE_2D, NONE
     return bc.kind, bc.value, bc.normal, bc.offset
+
+
+#: no Slip planes (the ``slip`` argument of the Laplacian kernels)
+NO_SLIP = (NONE_2D, NONE, NONE_2D, NONE)
+
+
+def _slip(bc, nbrs, owner):
+    """The Slip planes of ``bc`` and the kernel's ``(h, normalisation)`` for the mirror
+    images of :func:`sphframe.pairs._laplacian_rows` (:data:`NO_SLIP` without any)."""
+    if bc is None:
+        return NO_SLIP
+    sn, so, sv = bc.slip_planes
+    if sn.shape[0] == 0:
+        return NO_SLIP
+    if sv.shape[1] != sn.shape[1]:
+        raise ValueError(f"{owner}: a Slip wall needs a field with one component per axis "
+                         f"({sn.shape[1]}), got {sv.shape[1]}")
+    return sn, so, sv, np.array([float(nbrs.h), float(nbrs.kernel_a)])
 
 
 def pair_mean(state, nbrs, values, out=None, *, mean="harmonic", distance=None, smooth=None,

@@ -24,6 +24,7 @@ import numba as nb
 import numpy as np
 
 from .boundary import DIRICHLET, DROP, NEUMANN, SLIP
+from .kernel import SUPPORT, w_and_f_scaled
 
 #: pair means of :func:`pair_mean` (see there)
 HARMONIC, ARITHMETIC, PATH, PATH_INVERSE, DEFINED = 0, 1, 2, 3, 4
@@ -358,9 +359,127 @@ def wall_distances(x, i, b, normal, offset, floor):
     return max(pi - offset[b], floor), offset[b] - pb
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True, inline="always")
+def _slip_near(x, i, sn, so, reach):
+    """The Slip planes (rows of ``sn``, ``so``) closer to particle ``i`` than ``reach``:
+    ``(count, p0, p1, p2)``, the first three (a box's corner has at most three)."""
+    na = 0
+    p0 = -1
+    p1 = -1
+    p2 = -1
+    for p in range(sn.shape[0]):
+        d = -so[p]
+        for a in range(sn.shape[1]):
+            d += sn[p, a] * x[i, a]
+        if d < reach and na < 3:
+            if na == 0:
+                p0 = p
+            elif na == 1:
+                p1 = p
+            else:
+                p2 = p
+            na += 1
+    return na, p0, p1, p2
+
+
+@nb.njit(cache=True, inline="always")
+def _slip_plane(mask, p0, p1, p2, t):
+    """The ``t``-th plane (0, 1, 2) of the near planes if ``mask`` holds it, else -1."""
+    if (mask >> t) & 1 == 0:
+        return -1
+    return p0 if t == 0 else (p1 if t == 1 else p2)
+
+
+@nb.njit(cache=True, inline="always")
+def _slip_image(x, b, sn, so, mask, p0, p1, p2):
+    """The shift ``2 sum_p d_p n_p`` that takes particle ``b`` to its mirror image through
+    the near planes of ``mask`` (``d_p``: ``b``'s distance to plane ``p``), or ``ok`` False
+    if two of them are parallel (opposite walls: no such image)."""
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    three = sn.shape[1] == 3
+    for t in range(3):
+        p = _slip_plane(mask, p0, p1, p2, t)
+        if p < 0:
+            continue
+        for t2 in range(t):
+            q = _slip_plane(mask, p0, p1, p2, t2)
+            if q >= 0:
+                c = sn[p, 0] * sn[q, 0] + sn[p, 1] * sn[q, 1]
+                if three:
+                    c += sn[p, 2] * sn[q, 2]
+                if abs(c) > 0.5:
+                    return 0.0, 0.0, 0.0, False
+        d = -so[p]
+        for a in range(sn.shape[1]):
+            d += sn[p, a] * x[b, a]
+        sx += 2.0 * d * sn[p, 0]
+        sy += 2.0 * d * sn[p, 1]
+        if three:
+            sz += 2.0 * d * sn[p, 2]
+    return sx, sy, sz, True
+
+
+@nb.njit(cache=True, inline="always")
+def _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2):
+    """The velocity ``(a0, a1, a2)`` reflected through the near planes of ``mask``: each
+    plane reverses the normal part relative to its wall's velocity ``sv``."""
+    three = sn.shape[1] == 3
+    for t in range(3):
+        p = _slip_plane(mask, p0, p1, p2, t)
+        if p < 0:
+            continue
+        d = (a0 - sv[p, 0]) * sn[p, 0] + (a1 - sv[p, 1]) * sn[p, 1]
+        if three:
+            d += (a2 - sv[p, 2]) * sn[p, 2]
+        a0 -= 2.0 * d * sn[p, 0]
+        a1 -= 2.0 * d * sn[p, 1]
+        if three:
+            a2 -= 2.0 * d * sn[p, 2]
+    return a0, a1, a2
+
+
+@nb.njit(cache=True, inline="always")
+def _slip_beyond(x, b, sn, so, na, p0, p1, p2):
+    """Whether particle ``b`` lies behind one of the near Slip planes (its place is then
+    the mirror images')."""
+    for t in range(na):
+        p = p0 if t == 0 else (p1 if t == 1 else p2)
+        d = -so[p]
+        for a in range(sn.shape[1]):
+            d += sn[p, a] * x[b, a]
+        if d < 0.0:
+            return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
+def _slip_f(rx, ry, rz, sx, sy, sz, r2max, h, ka):
+    """``F`` of the pair separation ``r + s`` (0 beyond the support)."""
+    ex = rx + sx
+    ey = ry + sy
+    ez = rz + sz
+    r2 = ex * ex + ey * ey + ez * ez
+    if r2 >= r2max:
+        return 0.0
+    return w_and_f_scaled(np.sqrt(r2), h, ka)[1]
+
+
+@nb.njit(cache=True)
 def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
               offset, floor, norm, tr_a, divide, grad, row_coef, out, rate, values, mode):
+    """:func:`laplacian_slip` without Slip planes."""
+    laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+                   offset, floor, norm, tr_a, divide, grad, row_coef, out, rate, values, mode,
+                   (np.empty((0, x.shape[1])), np.empty(0), np.empty((0, u.shape[1])),
+                    np.empty(0)))
+
+
+@nb.njit(parallel=True, cache=True)
+def laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+                   offset, floor, norm, tr_a, divide, grad, row_coef, out, rate, values, mode,
+                   slip):
     """``out[i, c] = g_i sum_j V_j c_ij F_ij (u_ic - u_jc)`` for each component of ``u``
     (n, m), with the per-pair coefficient ``coef`` (length 0: 1) and the row factor
     ``g_i``: 2 (``norm`` :data:`NORM_PAIR`), ``2d / tr a_i`` (:data:`NORM_TRACE`) or
@@ -370,9 +489,12 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     A boundary neighbour ``b`` enters by its condition (``kind``, ``value``, ``normal``,
     ``offset``; see :mod:`sphframe.boundary`; ``kind`` of length 0: every boundary pair
     drops out): Dirichlet as the mirror ``(1 + d_b / d_i)(u_i - value_b)``, Neumann with
-    the known ``c (u_i - u_b) = -(d_i + d_b) value_b``, Slip as the mirror of the normal
-    component only; other boundary pairs (zero flux) drop out. ``d_i`` is at least
-    ``floor``.
+    the known ``c (u_i - u_b) = -(d_i + d_b) value_b``; other boundary pairs (zero flux)
+    drop out. ``d_i`` is at least ``floor``. Slip walls (``slip``, from
+    :func:`sphframe.operators.laplacian`: the planes of the Slip sides) are mirrors: their
+    particles drop out and the images of the particles in front of them stand in (see
+    :func:`_laplacian_rows`); that form is the fused one's only (the consistent form, with
+    ``grad``, keeps a Slip pair's normal difference alone and is refused by the wrapper).
 
     With ``grad`` (n_query, m, dim) given, the gradient of ``u`` at the rows (corrected, over
     fluid neighbours), each pair's difference loses its linear part, ``u_i - u_j - r_ij .
@@ -403,8 +525,9 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
     dim = x.shape[1]
     three = rz.ndim == 1
     if not has_grad and (m == 2 or m == 3):
-        _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                        offset, floor, norm, tr_a, divide, out, rate, values, mode)
+        _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value,
+                        normal, offset, floor, norm, tr_a, divide, out, rate, values, mode,
+                        slip)
         return
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
@@ -473,8 +596,8 @@ def laplacian(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, 
 
 
 @nb.njit(parallel=True, cache=True)
-def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
-                    floor, norm, tr_a, divide, out, rate, values, mode):
+def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+                    offset, floor, norm, tr_a, divide, out, rate, values, mode, slip):
     """:func:`laplacian` of a field of two or three components (a velocity) without the
     linear correction, in one pass over each row's pairs: the pair data is read once,
     not once per component (the viscous force at laplace-3d 32^3: 49 -> 19 ms; at Laplace
@@ -486,7 +609,16 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
     order (the viscous time-step limit, read from the forces' own pass). With ``values``
     (n,) given (length 0: none) the pair coefficient is their ``mode`` mean, computed here
     as :func:`pair_mean` computes it (a wall pair takes ``values[i]``), instead of read
-    from ``coef``: the viscosity's ``mu_ij`` is then never stored."""
+    from ``coef``: the viscosity's ``mu_ij`` is then never stored.
+    ``slip`` (:func:`slip_planes`): the planes of the Slip walls. Their wall particles
+    drop out, and the mirror images of the particles in front of the planes take their
+    place (the free-slip wall as a mirror: the image of ``j`` carries ``j``'s velocity with
+    the normal part reversed relative to the wall's), so that a tangential velocity varying
+    along the wall keeps its curvature in the sum. Every image within the support of a row
+    comes from one of its own neighbours or itself (an image is never closer than its
+    source), so no search is needed; corners take the images through two or three planes,
+    and the wall particles of other sides in front of a Slip plane (a no-slip floor under
+    a free-slip side) are mirrored with their condition's value."""
     n = offsets.shape[0] - 1
     m = u.shape[1]
     has_rate = rate.shape[0] > 0
@@ -495,6 +627,11 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
     has_bc = kind.shape[0] > 0
     has_div = divide.shape[0] > 0
     dim = x.shape[1]
+    three = rz.ndim == 1
+    sn, so, sv, geo = slip
+    h = geo[0] if geo.shape[0] > 0 else 0.0
+    ka = geo[1] if geo.shape[0] > 0 else 0.0
+    r2max = (SUPPORT * h) ** 2
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
         if has_div:
@@ -507,12 +644,20 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
         s1 = 0.0
         s2 = 0.0
         sr = 0.0
+        na, p0, p1, p2 = _slip_near(x, i, sn, so, SUPPORT * h)
+        nmask = (1 << na) - 1
+        csum = 0.0
+        ccount = 0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             if has_values:
                 ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
             else:
                 ck = coef[k] if has_coef else 1.0
+            # the velocity of the pair's partner as the mirror images see it
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
                 sr -= q
@@ -520,36 +665,82 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
                 s1 += q * (u1 - u[jj, 1])
                 if m == 3:
                     s2 += q * (u2 - u[jj, 2])
-                continue
-            kb = kind[jj] if has_bc else DROP
-            if kb == DIRICHLET:
-                di, db = wall_distances(x, i, jj, normal, offset, floor)
-                beta = 1.0 + db / di
-                q = vol[jj] * ck * f[k]
-                sr -= q * beta
-                s0 += q * (beta * (u0 - value[jj, 0]))
-                s1 += q * (beta * (u1 - value[jj, 1]))
+                if nmask == 0:
+                    continue
+                csum += ck
+                ccount += 1
+                a0 = u[jj, 0]
+                a1 = u[jj, 1]
+                a2 = u[jj, 2] if m == 3 else 0.0
+            else:
+                if nmask > 0 and _slip_beyond(x, jj, sn, so, na, p0, p1, p2):
+                    continue                # the images stand in for it
+                kb = kind[jj] if has_bc else DROP
+                if kb == DIRICHLET:
+                    di, db = wall_distances(x, i, jj, normal, offset, floor)
+                    beta = 1.0 + db / di
+                    q = vol[jj] * ck * f[k]
+                    sr -= q * beta
+                    s0 += q * (beta * (u0 - value[jj, 0]))
+                    s1 += q * (beta * (u1 - value[jj, 1]))
+                    if m == 3:
+                        s2 += q * (beta * (u2 - value[jj, 2]))
+                    if nmask == 0:
+                        continue
+                    a0 = u0 - beta * (u0 - value[jj, 0])
+                    a1 = u1 - beta * (u1 - value[jj, 1])
+                    a2 = (u2 - beta * (u2 - value[jj, 2])) if m == 3 else 0.0
+                elif kb == SLIP:
+                    # a Slip wall particle with no Slip plane near: cannot happen for a
+                    # pair within the support (the plane is nearer than the particle)
+                    continue
+                elif kb == NEUMANN:
+                    di, db = wall_distances(x, i, jj, normal, offset, -np.inf)
+                    q = vol[jj] * f[k]
+                    s0 += q * (-(di + db) * value[jj, 0])
+                    s1 += q * (-(di + db) * value[jj, 1])
+                    if m == 3:
+                        s2 += q * (-(di + db) * value[jj, 2])
+                    continue
+                else:
+                    continue
+            rzk = rz[k] if three else 0.0
+            for mask in range(1, nmask + 1):
+                sx, sy, sz, ok = _slip_image(x, jj, sn, so, mask, p0, p1, p2)
+                if not ok:
+                    continue
+                fg = _slip_f(rx[k], ry[k], rzk, sx, sy, sz, r2max, h, ka)
+                if fg == 0.0:
+                    continue
+                b0, b1, b2 = _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2)
+                q = vol[jj] * ck * fg
+                sr -= q
+                s0 += q * (u0 - b0)
+                s1 += q * (u1 - b1)
                 if m == 3:
-                    s2 += q * (beta * (u2 - value[jj, 2]))
-            elif kb == SLIP:
-                di, db = wall_distances(x, i, jj, normal, offset, floor)
-                beta = 1.0 + db / di
-                en = 0.0
-                for a in range(m):
-                    en += (u[i, a] - value[jj, a]) * normal[jj, a]
-                q = vol[jj] * ck * f[k]
-                sr -= q * beta
-                s0 += q * (beta * en * normal[jj, 0])
-                s1 += q * (beta * en * normal[jj, 1])
+                    s2 += q * (u2 - b2)
+        if nmask > 0:
+            # the particle's own images
+            if has_values:
+                cs = vi
+            elif has_coef:
+                cs = csum / ccount if ccount > 0 else 1.0
+            else:
+                cs = 1.0
+            for mask in range(1, nmask + 1):
+                sx, sy, sz, ok = _slip_image(x, i, sn, so, mask, p0, p1, p2)
+                if not ok:
+                    continue
+                fg = _slip_f(0.0, 0.0, 0.0, sx, sy, sz, r2max, h, ka)
+                if fg == 0.0:
+                    continue
+                b0, b1, b2 = _slip_reflect(u0, u1, u2, sn, sv, mask, p0, p1, p2)
+                q = vol[i] * cs * fg
+                sr -= 2.0 * q
+                s0 += q * (u0 - b0)
+                s1 += q * (u1 - b1)
                 if m == 3:
-                    s2 += q * (beta * en * normal[jj, 2])
-            elif kb == NEUMANN:
-                di, db = wall_distances(x, i, jj, normal, offset, -np.inf)
-                q = vol[jj] * f[k]
-                s0 += q * (-(di + db) * value[jj, 0])
-                s1 += q * (-(di + db) * value[jj, 1])
-                if m == 3:
-                    s2 += q * (-(di + db) * value[jj, 2])
+                    s2 += q * (u2 - b2)
         out[i, 0] = g * s0
         out[i, 1] = g * s1
         if m == 3:
@@ -558,9 +749,26 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
             rate[i] = g * sr
 
 
+def laplacian_rate(offsets, j, rx, ry, rz, f, vol, x, coef, n_fluid, kind, normal, offset,
+                   floor, norm, tr_a, divide, out, slip):
+    """:func:`_laplacian_rate_pairs`; with Slip planes in ``slip`` (a velocity's walls),
+    the rate of :func:`_laplacian_rows` with its mirror images (the same sum, taken from
+    its pass with a zero velocity)."""
+    if slip[0].shape[0] == 0:
+        _laplacian_rate_pairs(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset,
+                              floor, norm, tr_a, divide, out)
+        return
+    dim = x.shape[1]
+    u = np.zeros((x.shape[0], dim))
+    value = np.zeros((x.shape[0], dim))
+    scratch = np.empty((out.shape[0], dim))
+    _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+                    offset, floor, norm, tr_a, divide, scratch, out, np.empty(0), 0, slip)
+
+
 @nb.njit(parallel=True, cache=True)
-def laplacian_rate(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset, floor, norm,
-                   tr_a, divide, out):
+def _laplacian_rate_pairs(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset, floor,
+                          norm, tr_a, divide, out):
     """``out[i]``: the magnitude of the diagonal of :func:`laplacian`'s operator at row
     ``i``, ``g_i / divide_i sum_j V_j c_ij |F_ij| beta_ij`` (``beta`` the mirror's
     ``1 + d_b / d_i`` of a Dirichlet or Slip wall pair, 1 for a fluid pair, 0 for a pair

@@ -1,0 +1,130 @@
+"""Free-slip walls as mirrors: the viscous Laplacian of a velocity whose tangential part
+varies along the wall keeps its interior accuracy up to the wall (the wall particles of a
+Slip side drop out and the mirror images of the particles in front of it take their
+place; before, a Slip wall pair kept only the normal difference and the first layer's
+Laplacian was off by 18 % on average, not converging)."""
+
+import numpy as np
+import pytest
+
+from sphframe import Box, Fluid, Scene, Simulation
+from sphframe import operators as op
+from sphframe.plugins import Periodic, Walls
+
+PI = np.pi
+
+
+def cells_2d(x):
+    """A cellular flow that a free-slip box holds exactly (normal part odd, tangential part
+    even about every side)."""
+    u = np.sin(PI * x[:, 0]) * np.cos(PI * x[:, 1])
+    v = -np.cos(PI * x[:, 0]) * np.sin(PI * x[:, 1])
+    return np.stack([u, v], axis=1)
+
+
+def cells_3d(x):
+    X, Y, Z = (PI * x[:, k] for k in range(3))
+    return np.stack([np.sin(X) * np.cos(Y) * np.cos(Z), np.cos(X) * np.sin(Y) * np.cos(Z),
+                     -2.0 * np.cos(X) * np.cos(Y) * np.sin(Z)], axis=1)
+
+
+def _laplacian_error(field, n, dim, walls):
+    """Per-particle |L u - lap u| / |lap u|max and each particle's distance (in dx) to the
+    nearest side, for the cellular field (lap u = -dim pi^2 u)."""
+    box = Box(*([1.0] * dim))
+    sc = Scene(domain=box, dx=1.0 / n, fluids=[Fluid("w", rho=1.0, mu=1.0)],
+               physics=["viscosity"], boundaries=[walls], shifting=False,
+               initial_velocity=field)
+    sim = Simulation(sc, threads=1)
+    st = sim.state
+    nb = sim.model.geometry()
+    nf = st.n_fluid
+    lap = op.laplacian(st, nb, st.v, values=np.ones(st.n), mean="harmonic",
+                       bc=st.boundary("v"))
+    x = st.x[:nf]
+    err = np.linalg.norm(lap + dim * PI**2 * field(x), axis=1) / (dim * PI**2)
+    side = np.minimum(x, 1.0 - x).min(axis=1) * n
+    return err, side, (sim, st, nb)
+
+
+@pytest.mark.parametrize("dim, n, bound", [(2, 20, 1.5), (2, 40, 1.5), (3, 20, 1.8)])
+def test_the_first_layer_at_a_free_slip_wall_is_as_accurate_as_the_interior(dim, n, bound):
+    """(3D, n = 20: the face layer 1.3 %, edges 1.3 %, corners 0.3 % against 0.8 % inside;
+    before, 22 %, 52 % and 87 %.)"""
+    sides = {s: "free-slip" for s in ("left", "right", "bottom", "top")}
+    if dim == 3:
+        sides.update(back="free-slip", front="free-slip")
+    err, side, _ = _laplacian_error(cells_2d if dim == 2 else cells_3d, n, dim, Walls(**sides))
+    first, interior = err[side < 1.0].mean(), err[side > 3.0].mean()
+    assert first < bound * interior, (first, interior)
+
+
+def test_free_slip_error_converges_at_second_order():
+    walls = Walls(left="free-slip", right="free-slip", bottom="free-slip", top="free-slip")
+    e20, s20, _ = _laplacian_error(cells_2d, 20, 2, walls)
+    e40, s40, _ = _laplacian_error(cells_2d, 40, 2, walls)
+    assert e40[s40 < 1.0].mean() < 0.35 * e20[s20 < 1.0].mean()
+
+
+def test_a_corner_of_free_slip_and_no_slip_sides_takes_the_no_slip_images():
+    """A flow with no-slip floor and ceiling and free-slip sides (the Hysing box): next to
+    the free-slip sides the Laplacian is as accurate as inside; in the corners it is no
+    worse than twice the no-slip wall's own error (the floor's wall particles mirrored
+    through the side with their condition)."""
+    def flow(x):
+        X, Y = PI * x[:, 0], PI * x[:, 1]
+        return np.stack([PI * np.sin(X) * np.sin(2 * Y), -PI * np.cos(X) * np.sin(Y) ** 2],
+                        axis=1)
+
+    def lap(x):
+        X, Y = PI * x[:, 0], PI * x[:, 1]
+        return np.stack([-5 * PI**3 * np.sin(X) * np.sin(2 * Y),
+                         PI**3 * np.cos(X) * (np.sin(Y) ** 2 - 2 * np.cos(2 * Y))], axis=1)
+
+    walls = Walls(left="free-slip", right="free-slip", bottom="no-slip", top="no-slip")
+    _, _, (sim, st, nb) = _laplacian_error(cells_2d, 20, 2, walls)
+    st.v[: st.n_fluid] = flow(st.x[: st.n_fluid])
+    got = op.laplacian(st, nb, st.v, values=np.ones(st.n), mean="harmonic",
+                       bc=st.boundary("v"))
+    x = st.x[: st.n_fluid]
+    err = np.linalg.norm(got - lap(x), axis=1) / (5 * PI**3)
+    ds = np.minimum(x[:, 0], 1 - x[:, 0]) * 20
+    dn = np.minimum(x[:, 1], 1 - x[:, 1]) * 20
+    interior = err[(ds > 3) & (dn > 3)].mean()
+    assert err[(ds < 2) & (dn > 3)].mean() < 1.5 * interior
+    assert err[(ds < 2) & (dn < 2)].mean() < 2.0 * err[(dn < 2) & (ds > 3)].mean()
+
+
+def test_the_rate_of_a_free_slip_laplacian_is_that_of_its_pass():
+    walls = Walls(left="free-slip", right="free-slip", bottom="no-slip", top="free-slip")
+    _, _, (sim, st, nb) = _laplacian_error(cells_2d, 16, 2, walls)
+    bc = st.boundary("v")
+    mu = np.full(st.n, 0.3)
+    rate = np.zeros(st.n_fluid)
+    op.laplacian(st, nb, st.v, values=mu, mean="harmonic", bc=bc, rate=rate)
+    alone = op.laplacian_rate(st, nb, coef=op.pair_mean(st, nb, mu), bc=bc)
+    np.testing.assert_allclose(alone, rate, rtol=1e-12)
+    with pytest.raises(ValueError, match="Slip wall .* consistent=False"):
+        op.laplacian(st, nb, st.v, bc=bc, consistent=True)
+
+
+def test_a_channel_with_free_slip_sides_is_the_periodic_one():
+    """Flow along x between no-slip floor and ceiling, free-slip at z- and z+: the exact
+    flow is u(y) alone, as with z periodic (it was 1.8 % faster at mid-depth before)."""
+    from sphframe.plugins import Gravity
+
+    mids = []
+    for bounds in ([Walls(bottom="no-slip", top="no-slip", back="free-slip", front="free-slip"),
+                    Periodic("x")],
+                   [Walls(bottom="no-slip", top="no-slip"), Periodic("x", "z")]):
+        sc = Scene(domain=Box(1, 1, 1), dx=0.1, fluids=[Fluid("w", rho=1, mu=0.2)],
+                   physics=["viscosity", Gravity(g=(1.0, 0.0, 0.0))], boundaries=bounds,
+                   shifting=False)
+        sim = Simulation(sc, threads=1)
+        sim.run(t_end=0.5, output_every=0.5)
+        st = sim.state
+        x, v = st.x[: st.n_fluid], st.v[: st.n_fluid]
+        mid = np.abs(x[:, 1] - x[:, 1][np.argmin(np.abs(x[:, 1] - 0.5))]) < 1e-9
+        mids.append(v[mid, 0])
+    assert np.abs(mids[0] - mids[0].mean()).max() < 1e-4 * mids[0].mean()
+    assert abs(mids[0].mean() / mids[1].mean() - 1.0) < 1e-4
