@@ -93,19 +93,27 @@ def _curvature3(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa):
                            + (gxz + gzx) * c02 + (gyz + gzy) * c12)
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(cache=True)
 def curvature(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa):
     """``kappa = -div n`` from neighbours with reliable normals only.
 
     The divergence is corrected with the moment matrix of those neighbours, so it is exact
     for a linear normal field even where the band of valid normals truncates the support
     (Morris 2000 restricts the sum the same way). In 3D (``rz`` given) the moments and the
-    gradient are 3x3; ``-div n`` is the sum of the two principal curvatures.
+    gradient are 3x3; ``-div n`` is the sum of the two principal curvatures. (A dispatcher:
+    each dimension's loop is a parallel kernel of its own, so that numba's 3D version has
+    a parallel loop to run.)
     """
-    n = offsets.shape[0] - 1
     if rz.ndim == 1:
         _curvature3(offsets, j, rx, ry, rz, f, vol, normal, valid, n_fluid, kappa)
-        return
+    else:
+        _curvature2(offsets, j, rx, ry, f, vol, normal, valid, n_fluid, kappa)
+
+
+@nb.njit(parallel=True, cache=True)
+def _curvature2(offsets, j, rx, ry, f, vol, normal, valid, n_fluid, kappa):
+    """:func:`curvature` in 2D."""
+    n = offsets.shape[0] - 1
     for i in nb.prange(n):
         if valid[i] == 0:
             kappa[i] = 0.0

@@ -22,6 +22,7 @@ The outline spread ``outline_radius_cv`` (angular sectors) is 2D only."""
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 
@@ -91,11 +92,23 @@ class Interface(Plugin):
         self.contour_smoothing = check_number("interface", "contour_smoothing",
                                               contour_smoothing, lo=0.5, hi=4.0)
         self._said_coarse = False
+        self._said_no_jump = False
 
     def params(self):
         return {"radius": self.radius, "band_times_h": self.band,
                 "piece_distance_times_dx": self.piece_distance,
                 "contour_smoothing_times_h": self.contour_smoothing}
+
+    def _warn_no_jump(self, dp, state):
+        """Say once that ``pressure_jump`` is NaN, and why (it is recorded as NaN)."""
+        if self._said_no_jump or math.isfinite(dp):
+            return
+        self._said_no_jump = True
+        log.warning("interface: pressure_jump is NaN: no particle of a phase lies farther "
+                    "than band h = %.3g dx from the interface on one side (a drop of "
+                    "radius up to about %.3g dx); Interface(band=...) samples closer to it, "
+                    "or resolve the drop more finely", self.band * state.h / state.dx,
+                    self.band * state.h / state.dx)
 
     @hookimpl
     def sph_validate(self, scene):
@@ -137,6 +150,7 @@ class Interface(Plugin):
         radius = self.radius if self.radius is not None else float(np.sqrt(a / np.pi))
         dp, pin, pout = dg.pressure_jump(x, state.p[:state.n_fluid], vol, inside, radius,
                                          self.band * state.h)
+        self._warn_no_jump(dp, state)
         out = {
             "drop_area": (a, "m2", "area of the dispersed phase"),
             "drop_centroid_x": (float(c[0]), "m", "centroid of the dispersed phase, x"),
@@ -199,6 +213,7 @@ class Interface(Plugin):
         radius = self.radius if self.radius is not None else dg.equivalent_radius(v3, 3)
         dp, _, _ = dg.pressure_jump(x, state.p[:nf], vol, inside, radius,
                                     self.band * state.h)
+        self._warn_no_jump(dp, state)
         out = {"drop_volume": (v3, "m3", "volume of the dispersed phase")}
         for k, ax in enumerate("xyz"):
             out[f"drop_centroid_{ax}"] = (float(c[k]), "m",

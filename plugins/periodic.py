@@ -21,9 +21,10 @@ class Periodic(Plugin):
     def __init__(self, *axes: str):
         if not axes:
             raise ValueError("periodic: name at least one axis, 'x', 'y' or 'z'")
-        bad = [a for a in axes if a not in AXES]
+        bad = [a for a in axes if not (isinstance(a, str) and len(a) == 1 and a in AXES)]
         if bad:
-            raise ValueError(f"periodic: axes must be 'x', 'y' or 'z' (3D), got {bad}")
+            raise ValueError(f"periodic: each axis is one of 'x', 'y' or 'z' (3D), one per "
+                             f"argument (Periodic('x', 'z')), got {bad!r}")
         if len(set(axes)) != len(axes):
             raise ValueError(f"periodic: axis given twice in {axes}")
         self.axes = tuple(sorted(axes))
@@ -31,8 +32,17 @@ class Periodic(Plugin):
     def params(self):
         return {"axes": list(self.axes)}
 
+    def _check_dim(self, scene):
+        for a in self.axes:
+            if AXES.index(a) >= scene.dim:
+                raise ValueError(f"periodic: axis '{a}' needs a 3D domain; this scene is "
+                                 f"{scene.dim}D (axes {list(AXES[: scene.dim])})")
+
     @hookimpl
     def sph_sides(self, scene):
+        # before the scene's check of its sides, whose message would name the sides the
+        # misplaced axis leaves without a condition
+        self._check_dim(scene)
         sides = sides_for(3)
         out = {}
         for k, a in enumerate(AXES[: scene.dim]):
@@ -42,10 +52,7 @@ class Periodic(Plugin):
 
     @hookimpl
     def sph_validate(self, scene):
-        for a in self.axes:
-            if AXES.index(a) >= scene.dim:
-                raise ValueError(f"periodic: axis '{a}' needs a 3D domain; this scene is "
-                                 f"{scene.dim}D (axes {list(AXES[: scene.dim])})")
+        self._check_dim(scene)
         for k, a in enumerate(AXES[: scene.dim]):
             if a in self.axes:
                 n = scene.counts[k]

@@ -513,11 +513,11 @@ def _nodes(lo, hi, dx):
     return lo + dx * (np.arange(_node_count(lo, hi, dx)) + 0.5)
 
 
-def _slice_of(slice_):
+def _slice_of(slice_, owner="analysis"):
     """``"z=0.5"`` or ``("z", 0.5)`` -> ``(axis index, position)``."""
     from .plotting import parse_slice
 
-    axis, value = parse_slice(slice_) if isinstance(slice_, str) else slice_
+    axis, value = parse_slice(slice_, owner) if isinstance(slice_, str) else slice_
     if axis not in ("x", "y", "z"):
         raise ValueError(f"analysis: slice axis must be x, y or z, got {axis!r}")
     return "xyz".index(axis), float(value)

@@ -359,9 +359,13 @@ def build(scene, *, fields=(), threads=None, parallel_threshold=20000, resort_ev
     st.rho[nf:] = rho.max()
     if scene.initial_velocity is not None:
         v0 = np.asarray(scene.initial_velocity(xf.copy()), dtype=float)
-        if v0.shape != (nf, dim) or not np.all(np.isfinite(v0)):
-            raise ValueError(f"Scene: initial_velocity must return finite values of shape "
-                             f"({nf}, {dim}), got {v0.shape}")
+        if v0.shape != (nf, dim):
+            raise ValueError(f"Scene: initial_velocity must return an array of shape "
+                             f"({nf}, {dim}) (one velocity per fluid particle), got {v0.shape}")
+        if not np.all(np.isfinite(v0)):
+            bad = int(np.count_nonzero(~np.isfinite(v0).all(axis=1)))
+            raise ValueError(f"Scene: initial_velocity must return finite values; {bad} of "
+                             f"the {nf} velocities are NaN or infinite")
         vmax = float(np.abs(v0).max()) if nf else 0.0
         if vmax > 1e100:
             # finite, but its kinetic energy (and the first record) would overflow to inf

@@ -13,6 +13,7 @@ page, towards the viewer).
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,9 +78,15 @@ def _vector(owner, name, value, dim=None):
     return tuple(v.tolist())
 
 
+def _real(v) -> bool:
+    """A real number (a numpy scalar too), not a flag."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 def _positive(owner, name, v):
-    if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+    if not (_real(v) and math.isfinite(v) and v > 0):
         raise ValueError(f"{owner} {name} must be a positive finite number, got {v!r}")
+    return float(v)
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,7 @@ class Box(Shape):
             v = getattr(self, name)
             if name == "depth" and v is None:
                 continue
-            _positive("Box", name, v)
+            object.__setattr__(self, name, _positive("Box", name, v))
         dim = 2 if self.depth is None else 3
         origin = (0.0,) * dim if self.origin is None else _vector("Box", "origin",
                                                                    self.origin, dim)
@@ -164,9 +171,9 @@ class Circle(_Ball):
     def __post_init__(self):
         object.__setattr__(self, "center", _vector("Circle", "center", self.center, 2))
         r = self.radius
-        if isinstance(r, bool) or not (isinstance(r, (int, float)) and r > 0
-                                       and math.isfinite(r)):
+        if not (_real(r) and r > 0 and math.isfinite(r)):
             raise ValueError(f"Circle radius must be positive, got {self.radius!r}")
+        object.__setattr__(self, "radius", float(r))
 
 
 @dataclass(frozen=True)
@@ -181,10 +188,11 @@ class Ellipse(Shape):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _vector("Ellipse", "center", self.center, 2))
-        ok = [not isinstance(v, bool) and isinstance(v, (int, float)) and v > 0
-              and math.isfinite(v) for v in (self.a, self.b)]
+        ok = [_real(v) and v > 0 and math.isfinite(v) for v in (self.a, self.b)]
         if not all(ok):
             raise ValueError(f"Ellipse semi-axes must be positive, got a={self.a!r}, b={self.b!r}")
+        object.__setattr__(self, "a", float(self.a))
+        object.__setattr__(self, "b", float(self.b))
 
     def contains(self, x):
         c = np.asarray(self.center, dtype=float)
@@ -210,7 +218,7 @@ class Sphere(_Ball):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _vector("Sphere", "center", self.center, 3))
-        _positive("Sphere", "radius", self.radius)
+        object.__setattr__(self, "radius", _positive("Sphere", "radius", self.radius))
 
 
 @dataclass(frozen=True)
@@ -253,11 +261,11 @@ class Cylinder(Shape):
 
     def __post_init__(self):
         object.__setattr__(self, "center", _vector("Cylinder", "center", self.center, 3))
-        _positive("Cylinder", "radius", self.radius)
+        object.__setattr__(self, "radius", _positive("Cylinder", "radius", self.radius))
         if self.axis not in ("x", "y", "z"):
             raise ValueError(f"Cylinder: axis must be 'x', 'y' or 'z', got {self.axis!r}")
         if self.length is not None:
-            _positive("Cylinder", "length", self.length)
+            object.__setattr__(self, "length", _positive("Cylinder", "length", self.length))
 
     def contains(self, x):
         k = AXES.index(self.axis)

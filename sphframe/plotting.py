@@ -23,15 +23,16 @@ def _grid_step(ds, k, n):
     return float(np.ptp(ds["position"].values[k], axis=0).max()) / n
 
 
-def parse_slice(text):
-    """``"z=0.5"`` -> ``("z", 0.5)``: the plane of a 3D history's snapshot."""
+def parse_slice(text, owner="plot"):
+    """``"z=0.5"`` -> ``("z", 0.5)``: the plane of a 3D history's snapshot (``owner``
+    names the caller in the error)."""
     axis, sep, value = str(text).partition("=")
     try:
         v = float(value)
     except ValueError:
         v = None
     if not sep or axis.strip() not in ("x", "y", "z") or v is None or not np.isfinite(v):
-        raise ValueError(f"plot: slice must be AXIS=VALUE with AXIS x, y or z and a finite "
+        raise ValueError(f"{owner}: slice must be AXIS=VALUE with AXIS x, y or z and a finite "
                          f"position (m), e.g. z=0.5; got {text!r}")
     return axis.strip(), v
 
@@ -50,8 +51,12 @@ def _slab(ds, x, slice_):
         value = 0.5 * (x[:, k].min() + x[:, k].max())       # the mid-plane
     if x[:, k].min() - 0.5 * spacing <= value <= x[:, k].max() + 0.5 * spacing:
         # the particle layer nearest the plane (a plane between two layers, such as the
-        # mid-plane of an even lattice, would otherwise hold none or both)
-        value = float(x[np.argmin(np.abs(x[:, k] - value)), k])
+        # mid-plane of an even lattice, would otherwise hold none or both), found in the
+        # first record, so that every snapshot of a history shows the same plane
+        ref = x
+        if "position" in ds and ds["position"].shape[-1] == x.shape[1]:
+            ref = np.asarray(ds["position"].values[0])
+        value = float(ref[np.argmin(np.abs(ref[:, k] - value)), k])
     keep = np.abs(x[:, k] - value) <= 0.5 * spacing
     if not keep.any():
         raise ValueError(f"plot: the slice {axis}={value:g} holds no particle (positions span "

@@ -539,14 +539,23 @@ def _interface_at(path, t_star):
     with open_history(path) as h:
         if "t_star" in h:
             k = int(np.nanargmin(np.abs(h["t_star"].values - t_star)))
-            tk = float(h["t_star"].values[k])
+            label = f"t*={float(h['t_star'].values[k]):.2f}"
         else:
             k = int(np.argmin(np.abs(h["time"].values - t_star)))
-            tk = float(h["time"].values[k])
+            label = f"t={float(h['time'].values[k]):.3g} s"
         x = h["position"].values[k]
         ind = (h["phase"].values > 0).astype(float)
-        lines = interface(h, time=float(h["time"].values[k]))
-    return lines, x, ind, tk
+        time = float(h["time"].values[k])
+        if x.shape[1] == 3:
+            # a 3D history: the contour lines in the z-plane through the drop's centroid
+            inner = x[ind > 0.5]
+            z = float(inner[:, 2].mean()) if inner.shape[0] else 0.5 * (x[:, 2].min()
+                                                                       + x[:, 2].max())
+            lines = interface(h, time=time, slice=("z", z))
+            x = x[:, :2]
+        else:
+            lines = interface(h, time=time)
+    return lines, x, ind, label
 
 
 def _draw(ax, lines, **kw):
@@ -585,13 +594,16 @@ def _plot_interfaces(ds, shape, stem, t_star, fmt, plt):
             a.text(0.5, 0.5, str(ds["status"].values[idx]), transform=a.transAxes,
                    ha="center", color="r")
             continue
-        lines, x, ind, tk = got
+        lines, x, ind, label = got
         _draw(a, lines, color="k", linewidth=1.2)
         _zoom(a, x, ind)
-        a.set_title(f"{_case_label(ds, idx)}  t*={tk:.2f}", fontsize=8)
+        a.set_title(f"{_case_label(ds, idx)}  {label}", fontsize=8)
     for a in axes.ravel()[len(cells):]:
         a.axis("off")
-    fig.suptitle(f"interfaces at t* = {t_star:g} (black; blue: reference)", fontsize=9)
+    unit = "t*" if ref_shape is None or ref_shape[3].startswith("t*") else "t (s)"
+    if got is not None:
+        unit = "t*" if got[3].startswith("t*") else "t (s)"
+    fig.suptitle(f"interfaces at {unit} = {t_star:g} (black; blue: reference)", fontsize=9)
     fig.tight_layout()
     name = f"{stem}-interfaces.{fmt}"
     fig.savefig(name, dpi=120)

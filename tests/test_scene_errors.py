@@ -105,7 +105,7 @@ CASES = {
     "shifting A of xu": (lambda: Shifting(A=3.0), ["A is the coefficient of kind='fickian'"]),
     "shifting kind": (lambda: Shifting(kind="magic"), ["kind must be 'xu' or 'fickian'"]),
     "shifting fraction": (lambda: Shifting(max_fraction=2), ["max_fraction = 2"]),
-    "periodic axis": (lambda: Periodic("w"), ["axes must be 'x', 'y' or 'z'", "'w'"]),
+    "periodic axis": (lambda: Periodic("w"), ["each axis is one of 'x', 'y' or 'z'", "'w'"]),
     "periodic z in 2D": (lambda: scene(boundaries=[Periodic("x", "y", "z")]),
                          ["periodic: axis 'z' needs a 3D domain"]),
     "periodic no axis": (lambda: Periodic(), ["name at least one axis"]),
@@ -220,9 +220,21 @@ def test_a_flag_or_a_string_is_no_density(value):
 
 def test_initial_velocity_of_wrong_shape():
     sc = scene(initial_velocity=lambda x: np.zeros((3, 2)))
-    with pytest.raises(ValueError, match=r"initial_velocity must return finite values of "
-                                         r"shape \(100, 2\)"):
+    with pytest.raises(ValueError, match=r"initial_velocity must return an array of shape "
+                                         r"\(100, 2\) \(one velocity per fluid particle\), "
+                                         r"got \(3, 2\)"):
         Simulation(sc)
+
+
+def test_initial_velocity_that_is_not_finite_says_so():
+    def v0(x):
+        v = np.zeros_like(x)
+        v[:7, 0] = np.nan
+        return v
+
+    with pytest.raises(ValueError, match=r"initial_velocity must return finite values; 7 of "
+                                         r"the 100 velocities are NaN or infinite"):
+        Simulation(scene(initial_velocity=v0))
 
 
 def test_valid_scene_is_accepted():

@@ -67,8 +67,8 @@ class PaperScheme(Scheme):
         self.solvers = [self.ppe]
         sc = self.scene
         if sc.volume_relaxation > 0.0 or sc.volume_relaxation_time is not None:
-            log.info("scheme 'paper': the scene's volume relaxation is not applied (eq. "
-                     "18-23 have none)")
+            log.warning("scheme 'paper': the scene's volume relaxation is not applied (eq. "
+                        "18-23 have none)")
 
     def params(self):
         sc = self.scene
