@@ -56,7 +56,9 @@ stream functions between the walls: 1.445 / 1.096 / 1.012 Ca at H / r = 4 / 8 / 
 reported beside each gap; the drop Reynolds number Re_drop = rho G r^2 / mu = 0.25 adds
 6.5 % (``Re_drop`` sets it through the density alone; at H / r = 16, nx = 160, D_f reads
 1.148 / 1.085 / 1.078 Ca and the inclination 44.9 / 42.4 / 41.9 degrees at Re_drop = 0.25
-/ 0.05 / 0.01, README). The 45 degrees is the Ca -> 0 limit: the mode-2 relaxation rate
+/ 0.05 / 0.01, README), and the rest is the discretisation, which shrinks with r / dx:
+1.148 / 1.121 / 1.098 Ca at nx = 160 / 208 / 272 (r = 10 / 13 / 17 dx), so the case's
+default is nx = 272. The 45 degrees is the Ca -> 0 limit: the mode-2 relaxation rate
 gamma / (2 a mu) (lambda = 1) against the shear's rotation puts the Stokes drop at 45 -
 atan(2 Ca) / 2 = 42.1 degrees at Ca = 0.05.
 
@@ -245,9 +247,14 @@ class CouetteDrop(Case):
     name = "couette-drop"
     description = "drop in Couette flow, Re 1, We 0.2, Ei 50; S, R, field (paper 5.4)"
     metric = "steady deformation D_f (no field) against 2D small-deformation theory D = Ca"
-    default_nx = 160
+    #: r = 17 dx: the coarsest of the studied 160 / 208 / 272 (256 between them, for H / r =
+    #: 16 alone) at which the verdict's D_f is within its 10 % (README, verdicts): 1.148 /
+    #: 1.121 / 1.098 Ca at H / r = 16, the rest of the excess being the drop Reynolds
+    #: number's (6.5 %) and the walls' (1.2 %); the validation takes about 25 minutes of
+    #: one core, against 3 at nx 160
+    default_nx = 272
     min_nx = 32
-    resolutions = (160, 240, 400)
+    resolutions = (160, 208, 272)
     params = {"S": Param(lo=0.0, lo_open=True, hi=1e3, help="permittivity ratio eps1/eps2"),
               "R": Param(lo=0.0, lo_open=True, hi=1e3, help="conductivity ratio sigma1/sigma2"),
               "field": Param(kind="bool", help="electric field on (ehd plugin)"),
