@@ -247,9 +247,9 @@ class CouetteDrop(Case):
     name = "couette-drop"
     description = "drop in Couette flow, Re 1, We 0.2, Ei 50; S, R, field (paper 5.4)"
     metric = "steady deformation D_f (no field) against 2D small-deformation theory D = Ca"
-    #: r = 17 dx: the coarsest of the studied 160 / 208 / 272 (256 between them, for H / r =
-    #: 16 alone) at which the verdict's D_f is within its 10 % (README, verdicts): 1.148 /
-    #: 1.121 / 1.098 Ca at H / r = 16, the rest of the excess being the drop Reynolds
+    #: r = 17 dx: the coarsest of the studied 160 / 208 / 256 / 272 at which the verdict's
+    #: D_f is within its 10 % (README, verdicts): 1.148 / 1.121 / 1.106 / 1.098 Ca at
+    #: H / r = 16, the rest of the excess being the drop Reynolds
     #: number's (6.5 %) and the walls' (1.2 %); the validation takes about 25 minutes of
     #: one core, against 3 at nx 160
     default_nx = 272
