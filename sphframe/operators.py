@@ -224,8 +224,12 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     rows = NONE if (row_coef is None or not consistent) else np.asarray(row_coef, dtype=float)
     slip = _slip(bc, nbrs, "laplacian")
     if slip is not NO_SLIP and not fused:
-        raise ValueError("laplacian: a field with a Slip wall (a velocity at a free-slip "
-                         "side) takes the plain form, consistent=False")
+        raise ValueError(f"laplacian: '{bc.field}' has a Slip wall (a free-slip side), whose "
+                         f"mirror images the plain form alone takes: consistent=False")
+    if slip is not NO_SLIP and coef is not None:
+        raise ValueError(f"laplacian: '{bc.field}' has a Slip wall (a free-slip side): its "
+                         f"mirror images need the per-particle coefficient; give values= "
+                         f"and mean= instead of a per-pair coef")
     pairs.laplacian_slip(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
                     state.x,
                     _pair_array(coef, nbrs, "laplacian"), u, state.n_fluid, kind, value,
@@ -239,7 +243,7 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
 
 
 def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", divide=None,
-                   floor=0.5):
+                   floor=0.5, values=None, mean="harmonic"):
     """The stiffness of :func:`laplacian` with the same arguments, per fluid particle: the
     magnitude of its operator's diagonal, ``g_i / divide_i sum_j V_j c_ij |F_ij|`` (wall
     mirrors with their ``1 + d_b / d_i``). An explicit (forward-Euler) step of
@@ -255,10 +259,27 @@ def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", d
     res = _rows(state, out, ())
     kind, _, normal, offset = _bc_arrays(bc)
     div = NONE if divide is None else np.asarray(divide, dtype=float)
+    slip = _slip(bc, nbrs, "laplacian_rate")
+    vals, mode = NONE, 0
+    if values is not None:
+        if coef is not None:
+            raise ValueError("laplacian_rate: give coef or values, not both")
+        if mean not in ("harmonic", "arithmetic", "defined"):
+            raise ValueError(f"laplacian_rate: with values, mean must be 'harmonic', "
+                             f"'arithmetic' or 'defined', got {mean!r}")
+        values = _particle_array(values, state, "laplacian_rate", "values")
+        if slip is NO_SLIP:
+            coef = pair_mean(state, nbrs, values, mean=mean)
+        else:
+            vals, mode = values, MEANS[mean]
+    elif slip is not NO_SLIP and coef is not None:
+        raise ValueError(f"laplacian_rate: '{bc.field}' has a Slip wall (a free-slip side): "
+                         f"its mirror images need the per-particle coefficient; give values= "
+                         f"and mean= instead of a per-pair coef")
     pairs.laplacian_rate(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
                          state.x, _pair_array(coef, nbrs, "laplacian_rate"), state.n_fluid,
                          kind, normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div,
-                         res, _slip(bc, nbrs, "laplacian_rate"))
+                         res, slip, vals, mode)
     return res
 
 

@@ -422,17 +422,18 @@ def _slip_image(x, b, sn, so, mask, p0, p1, p2):
 
 
 @nb.njit(cache=True, inline="always")
-def _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2):
+def _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2, moving):
     """The velocity ``(a0, a1, a2)`` reflected through the near planes of ``mask``: each
-    plane reverses the normal part relative to its wall's velocity ``sv``."""
+    plane reverses the normal part relative to its wall's velocity ``sv`` (``moving``
+    1.0), or relative to zero (``moving`` 0.0: a flux)."""
     three = sn.shape[1] == 3
     for t in range(3):
         p = _slip_plane(mask, p0, p1, p2, t)
         if p < 0:
             continue
-        d = (a0 - sv[p, 0]) * sn[p, 0] + (a1 - sv[p, 1]) * sn[p, 1]
+        d = (a0 - moving * sv[p, 0]) * sn[p, 0] + (a1 - moving * sv[p, 1]) * sn[p, 1]
         if three:
-            d += (a2 - sv[p, 2]) * sn[p, 2]
+            d += (a2 - moving * sv[p, 2]) * sn[p, 2]
         a0 -= 2.0 * d * sn[p, 0]
         a1 -= 2.0 * d * sn[p, 1]
         if three:
@@ -646,18 +647,19 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
         sr = 0.0
         na, p0, p1, p2 = _slip_near(x, i, sn, so, SUPPORT * h)
         nmask = (1 << na) - 1
-        csum = 0.0
-        ccount = 0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             if has_values:
                 ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
             else:
                 ck = coef[k] if has_coef else 1.0
-            # the velocity of the pair's partner as the mirror images see it
+            # what the partner's mirror images need: its velocity (a fluid particle), the
+            # wall value and beta (a Dirichlet one), the flux and its distance (Neumann)
             a0 = 0.0
             a1 = 0.0
             a2 = 0.0
+            beta = 1.0
+            flux = False
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
                 sr -= q
@@ -667,8 +669,6 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                     s2 += q * (u2 - u[jj, 2])
                 if nmask == 0:
                     continue
-                csum += ck
-                ccount += 1
                 a0 = u[jj, 0]
                 a1 = u[jj, 1]
                 a2 = u[jj, 2] if m == 3 else 0.0
@@ -687,9 +687,9 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                         s2 += q * (beta * (u2 - value[jj, 2]))
                     if nmask == 0:
                         continue
-                    a0 = u0 - beta * (u0 - value[jj, 0])
-                    a1 = u1 - beta * (u1 - value[jj, 1])
-                    a2 = (u2 - beta * (u2 - value[jj, 2])) if m == 3 else 0.0
+                    a0 = value[jj, 0]
+                    a1 = value[jj, 1]
+                    a2 = value[jj, 2] if m == 3 else 0.0
                 elif kb == SLIP:
                     # a Slip wall particle with no Slip plane near: cannot happen for a
                     # pair within the support (the plane is nearer than the particle)
@@ -701,7 +701,13 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                     s1 += q * (-(di + db) * value[jj, 1])
                     if m == 3:
                         s2 += q * (-(di + db) * value[jj, 2])
-                    continue
+                    if nmask == 0:
+                        continue
+                    flux = True
+                    beta = -(di + db)
+                    a0 = value[jj, 0]
+                    a1 = value[jj, 1]
+                    a2 = value[jj, 2] if m == 3 else 0.0
                 else:
                     continue
             rzk = rz[k] if three else 0.0
@@ -712,21 +718,37 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                 fg = _slip_f(rx[k], ry[k], rzk, sx, sy, sz, r2max, h, ka)
                 if fg == 0.0:
                     continue
-                b0, b1, b2 = _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2)
+                if flux:
+                    # the image of a flux particle: the mirrored known flux
+                    b0, b1, b2 = _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2, 0.0)
+                    q = vol[jj] * fg
+                    s0 += q * (beta * b0)
+                    s1 += q * (beta * b1)
+                    if m == 3:
+                        s2 += q * (beta * b2)
+                    continue
+                b0, b1, b2 = _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2, 1.0)
                 q = vol[jj] * ck * fg
-                sr -= q
-                s0 += q * (u0 - b0)
-                s1 += q * (u1 - b1)
-                if m == 3:
-                    s2 += q * (u2 - b2)
+                if jj < n_fluid:
+                    sr -= q
+                    s0 += q * (u0 - b0)
+                    s1 += q * (u1 - b1)
+                    if m == 3:
+                        s2 += q * (u2 - b2)
+                else:
+                    # the image of a Dirichlet particle: the mirrored wall value, seen from
+                    # particle i as the particle itself sees it (the image of the pair of
+                    # i's own image and the wall particle)
+                    sr -= q * beta
+                    s0 += q * (beta * (u0 - b0))
+                    s1 += q * (beta * (u1 - b1))
+                    if m == 3:
+                        s2 += q * (beta * (u2 - b2))
         if nmask > 0:
             # the particle's own images
-            if has_values:
-                cs = vi
-            elif has_coef:
-                cs = csum / ccount if ccount > 0 else 1.0
-            else:
-                cs = 1.0
+            # c_ii: the particle's own value (a per-pair coef with Slip planes is refused
+            # by the wrappers, which pass values instead)
+            cs = vi if has_values else 1.0
             for mask in range(1, nmask + 1):
                 sx, sy, sz, ok = _slip_image(x, i, sn, so, mask, p0, p1, p2)
                 if not ok:
@@ -734,7 +756,7 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                 fg = _slip_f(0.0, 0.0, 0.0, sx, sy, sz, r2max, h, ka)
                 if fg == 0.0:
                     continue
-                b0, b1, b2 = _slip_reflect(u0, u1, u2, sn, sv, mask, p0, p1, p2)
+                b0, b1, b2 = _slip_reflect(u0, u1, u2, sn, sv, mask, p0, p1, p2, 1.0)
                 q = vol[i] * cs * fg
                 sr -= 2.0 * q
                 s0 += q * (u0 - b0)
@@ -750,10 +772,11 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
 
 
 def laplacian_rate(offsets, j, rx, ry, rz, f, vol, x, coef, n_fluid, kind, normal, offset,
-                   floor, norm, tr_a, divide, out, slip):
+                   floor, norm, tr_a, divide, out, slip, values, mode):
     """:func:`_laplacian_rate_pairs`; with Slip planes in ``slip`` (a velocity's walls),
     the rate of :func:`_laplacian_rows` with its mirror images (the same sum, taken from
-    its pass with a zero velocity)."""
+    its pass with a zero velocity; ``values`` and ``mode``: the per-particle coefficient
+    and its mean, which the images need)."""
     if slip[0].shape[0] == 0:
         _laplacian_rate_pairs(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset,
                               floor, norm, tr_a, divide, out)
@@ -763,7 +786,7 @@ def laplacian_rate(offsets, j, rx, ry, rz, f, vol, x, coef, n_fluid, kind, norma
     value = np.zeros((x.shape[0], dim))
     scratch = np.empty((out.shape[0], dim))
     _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                    offset, floor, norm, tr_a, divide, scratch, out, np.empty(0), 0, slip)
+                    offset, floor, norm, tr_a, divide, scratch, out, values, mode, slip)
 
 
 @nb.njit(parallel=True, cache=True)

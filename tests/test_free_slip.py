@@ -96,21 +96,81 @@ def test_a_corner_of_free_slip_and_no_slip_sides_takes_the_no_slip_images():
 
 
 def test_the_rate_of_a_free_slip_laplacian_is_that_of_its_pass():
+    """Two fluids (mu 1 and 100) meeting at the free-slip sides: the rate alone equals the
+    forces' pass, whose images take each particle's own mu; a per-pair coef is refused
+    (the images need mu_i), and so is the consistent form."""
     walls = Walls(left="free-slip", right="free-slip", bottom="no-slip", top="free-slip")
     _, _, (sim, st, nb) = _laplacian_error(cells_2d, 16, 2, walls)
     bc = st.boundary("v")
-    mu = np.full(st.n, 0.3)
+    mu = np.where(st.x[:, 1] > 0.5, 100.0, 1.0)
     rate = np.zeros(st.n_fluid)
     op.laplacian(st, nb, st.v, values=mu, mean="harmonic", bc=bc, rate=rate)
-    alone = op.laplacian_rate(st, nb, coef=op.pair_mean(st, nb, mu), bc=bc)
+    alone = op.laplacian_rate(st, nb, values=mu, mean="harmonic", bc=bc)
     np.testing.assert_allclose(alone, rate, rtol=1e-12)
-    with pytest.raises(ValueError, match="Slip wall .* consistent=False"):
+    with pytest.raises(ValueError, match="'v' has a Slip wall .* consistent=False"):
         op.laplacian(st, nb, st.v, bc=bc, consistent=True)
+    coef = op.pair_mean(st, nb, mu)
+    with pytest.raises(ValueError, match="give values= and mean= instead of a per-pair coef"):
+        op.laplacian(st, nb, st.v, coef=coef, bc=bc)
+    with pytest.raises(ValueError, match="give values= and mean= instead of a per-pair coef"):
+        op.laplacian_rate(st, nb, coef=coef, bc=bc)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_corner_of_a_free_slip_side_and_a_no_slip_floor_is_exact_for_a_bilinear_flow(dim):
+    """u = (x y, 0[, z y]): odd across the free-slip side(s), zero on the no-slip floor,
+    harmonic. The floor's images must mirror the wall's value, not the particle's own
+    velocity (that read 0.13 in the corner)."""
+    if dim == 2:
+        walls = Walls(left="free-slip", right="no-slip", bottom="no-slip", top="no-slip")
+
+        def flow(x):
+            return np.stack([x[:, 0] * x[:, 1], 0.0 * x[:, 0]], axis=1)
+    else:
+        walls = Walls(left="free-slip", back="free-slip", right="no-slip", front="no-slip",
+                      bottom="no-slip", top="no-slip")
+
+        def flow(x):
+            return np.stack([x[:, 0] * x[:, 1], 0.0 * x[:, 0], x[:, 2] * x[:, 1]], axis=1)
+    err, side, (sim, st, nb) = _laplacian_error(flow, 12, dim, walls)
+    got = op.laplacian(st, nb, st.v, values=np.ones(st.n), mean="harmonic",
+                       bc=st.boundary("v"))
+    x = st.x[: st.n_fluid]
+    corner = (x[:, 0] < 2.5 / 12) & (x[:, 1] < 2.5 / 12)
+    if dim == 3:
+        corner &= x[:, 2] < 2.5 / 12
+    assert corner.any()
+    assert np.abs(got[corner]).max() < 1e-10
+
+
+def test_a_flux_side_under_a_free_slip_side_keeps_its_flux_at_the_corner():
+    """A vector field with a given flux (0, 1) through the floor and a free-slip side: at
+    u = 0 the first row's Laplacian is the flux alone, the same along the floor up to the
+    corner (the mirror of a uniform flux is the flux); the corner lost a third of it."""
+    from sphframe.boundary import NEUMANN, BoundaryCondition
+
+    walls = Walls(left="free-slip", right="free-slip", bottom="no-slip", top="no-slip")
+    _, _, (sim, st, nb) = _laplacian_error(cells_2d, 16, 2, walls)
+    bc = st.boundary("v")
+    below = st.x[:, 1] < 0.0
+    below[: st.n_fluid] = False
+    kind = bc.kind.copy()
+    value = bc.value.copy()
+    kind[below & (bc.kind != 3)] = NEUMANN
+    value[below & (bc.kind != 3)] = (0.0, 1.0)
+    flux = BoundaryCondition(bc.field, kind, value, bc.normal, bc.offset, bc.side, bc.stated)
+    got = op.laplacian(st, nb, np.zeros_like(st.v), values=np.ones(st.n), mean="harmonic",
+                       bc=flux)
+    x = st.x[: st.n_fluid]
+    row = np.abs(x[:, 1] - x[:, 1].min()) < 1e-9
+    y = got[row, 1]
+    assert np.ptp(y) < 1e-9 * np.abs(y).max()
 
 
 def test_a_channel_with_free_slip_sides_is_the_periodic_one():
     """Flow along x between no-slip floor and ceiling, free-slip at z- and z+: the exact
-    flow is u(y) alone, as with z periodic (it was 1.8 % faster at mid-depth before)."""
+    flow is u(y) alone, as with z periodic (it was 1.8 % faster at mid-depth before), with
+    the same fixed step for both."""
     from sphframe.plugins import Gravity
 
     mids = []
@@ -120,6 +180,7 @@ def test_a_channel_with_free_slip_sides_is_the_periodic_one():
         sc = Scene(domain=Box(1, 1, 1), dx=0.1, fluids=[Fluid("w", rho=1, mu=0.2)],
                    physics=["viscosity", Gravity(g=(1.0, 0.0, 0.0))], boundaries=bounds,
                    shifting=False)
+        sc.dt_fixed = 0.005             # the same steps for both (the operators compared)
         sim = Simulation(sc, threads=1)
         sim.run(t_end=0.5, output_every=0.5)
         st = sim.state
