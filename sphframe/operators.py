@@ -251,7 +251,10 @@ def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", d
     distribution (Gershgorin: the off-diagonal entries of a row sum to at most its
     diagonal); on a full lattice with ``norm="trace"`` that is ``dt <= 0.208 h^2 / nu``
     for ``coef = mu`` and ``divide = rho`` (the lattice's true limit is ``0.348 h^2 /
-    nu``). The diffusion limit for a plugin's own ``sph_dt_limit``. ``(n_fluid,)``."""
+    nu``). The diffusion limit for a plugin's own ``sph_dt_limit``. ``(n_fluid,)``.
+    ``values`` (n,) and ``mean``: the per-particle coefficient and its pair mean instead
+    of ``coef`` (as :func:`laplacian` takes them); a field with a Slip wall needs them,
+    since its mirror images pair a particle with itself (``c_ii``)."""
     if norm not in NORMS:
         raise ValueError(f"laplacian_rate: norm must be one of {list(NORMS)}, got {norm!r}")
     tr_a = NONE if norm == "pair" else _quantity(state, "moment_trace",
