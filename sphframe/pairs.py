@@ -494,7 +494,7 @@ def laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, va
     drop out. ``d_i`` is at least ``floor``. Slip walls (``slip``, from
     :func:`sphframe.operators.laplacian`: the planes of the Slip sides) are mirrors: their
     particles drop out and the images of the particles in front of them stand in (see
-    :func:`_laplacian_rows`); that form is the fused one's only (the consistent form, with
+    :func:`_slip_pass`); that form is the fused one's only (the consistent form, with
     ``grad``, keeps a Slip pair's normal difference alone and is refused by the wrapper).
 
     With ``grad`` (n_query, m, dim) given, the gradient of ``u`` at the rows (corrected, over
@@ -526,9 +526,12 @@ def laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, va
     dim = x.shape[1]
     three = rz.ndim == 1
     if not has_grad and (m == 2 or m == 3):
-        _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value,
-                        normal, offset, floor, norm, tr_a, divide, out, rate, values, mode,
-                        slip)
+        _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal,
+                        offset, floor, norm, tr_a, divide, out, rate, values, mode)
+        if slip[0].shape[0] > 0:
+            _slip_pass(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value,
+                       normal, offset, floor, norm, tr_a, divide, out, rate, values, mode,
+                       slip)
         return
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
@@ -597,8 +600,8 @@ def laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, va
 
 
 @nb.njit(parallel=True, cache=True)
-def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                    offset, floor, norm, tr_a, divide, out, rate, values, mode, slip):
+def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
+                    floor, norm, tr_a, divide, out, rate, values, mode):
     """:func:`laplacian` of a field of two or three components (a velocity) without the
     linear correction, in one pass over each row's pairs: the pair data is read once,
     not once per component (the viscous force at laplace-3d 32^3: 49 -> 19 ms; at Laplace
@@ -610,16 +613,7 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
     order (the viscous time-step limit, read from the forces' own pass). With ``values``
     (n,) given (length 0: none) the pair coefficient is their ``mode`` mean, computed here
     as :func:`pair_mean` computes it (a wall pair takes ``values[i]``), instead of read
-    from ``coef``: the viscosity's ``mu_ij`` is then never stored.
-    ``slip`` (:func:`slip_planes`): the planes of the Slip walls. Their wall particles
-    drop out, and the mirror images of the particles in front of the planes take their
-    place (the free-slip wall as a mirror: the image of ``j`` carries ``j``'s velocity with
-    the normal part reversed relative to the wall's), so that a tangential velocity varying
-    along the wall keeps its curvature in the sum. Every image within the support of a row
-    comes from one of its own neighbours or itself (an image is never closer than its
-    source), so no search is needed; corners take the images through two or three planes,
-    and the wall particles of other sides in front of a Slip plane (a no-slip floor under
-    a free-slip side) are mirrored with their condition's value."""
+    from ``coef``: the viscosity's ``mu_ij`` is then never stored."""
     n = offsets.shape[0] - 1
     m = u.shape[1]
     has_rate = rate.shape[0] > 0
@@ -628,11 +622,6 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
     has_bc = kind.shape[0] > 0
     has_div = divide.shape[0] > 0
     dim = x.shape[1]
-    three = rz.ndim == 1
-    sn, so, sv, geo = slip
-    h = geo[0] if geo.shape[0] > 0 else 0.0
-    ka = geo[1] if geo.shape[0] > 0 else 0.0
-    r2max = (SUPPORT * h) ** 2
     for i in nb.prange(n):
         g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
         if has_div:
@@ -645,21 +634,12 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
         s1 = 0.0
         s2 = 0.0
         sr = 0.0
-        na, p0, p1, p2 = _slip_near(x, i, sn, so, SUPPORT * h)
-        nmask = (1 << na) - 1
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
             if has_values:
                 ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
             else:
                 ck = coef[k] if has_coef else 1.0
-            # what the partner's mirror images need: its velocity (a fluid particle), the
-            # wall value and beta (a Dirichlet one), the flux and its distance (Neumann)
-            a0 = 0.0
-            a1 = 0.0
-            a2 = 0.0
-            beta = 1.0
-            flux = False
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
                 sr -= q
@@ -667,41 +647,143 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                 s1 += q * (u1 - u[jj, 1])
                 if m == 3:
                     s2 += q * (u2 - u[jj, 2])
-                if nmask == 0:
-                    continue
+                continue
+            kb = kind[jj] if has_bc else DROP
+            if kb == DIRICHLET:
+                di, db = wall_distances(x, i, jj, normal, offset, floor)
+                beta = 1.0 + db / di
+                q = vol[jj] * ck * f[k]
+                sr -= q * beta
+                s0 += q * (beta * (u0 - value[jj, 0]))
+                s1 += q * (beta * (u1 - value[jj, 1]))
+                if m == 3:
+                    s2 += q * (beta * (u2 - value[jj, 2]))
+            elif kb == SLIP:
+                di, db = wall_distances(x, i, jj, normal, offset, floor)
+                beta = 1.0 + db / di
+                en = 0.0
+                for a in range(m):
+                    en += (u[i, a] - value[jj, a]) * normal[jj, a]
+                q = vol[jj] * ck * f[k]
+                sr -= q * beta
+                s0 += q * (beta * en * normal[jj, 0])
+                s1 += q * (beta * en * normal[jj, 1])
+                if m == 3:
+                    s2 += q * (beta * en * normal[jj, 2])
+            elif kb == NEUMANN:
+                di, db = wall_distances(x, i, jj, normal, offset, -np.inf)
+                q = vol[jj] * f[k]
+                s0 += q * (-(di + db) * value[jj, 0])
+                s1 += q * (-(di + db) * value[jj, 1])
+                if m == 3:
+                    s2 += q * (-(di + db) * value[jj, 2])
+        out[i, 0] = g * s0
+        out[i, 1] = g * s1
+        if m == 3:
+            out[i, 2] = g * s2
+        if has_rate:
+            rate[i] = g * sr
+
+
+@nb.njit(parallel=True, cache=True)
+def _slip_pass(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+               offset, floor, norm, tr_a, divide, out, rate, values, mode, slip):
+    """The free-slip walls' part of :func:`_laplacian_rows` (same arguments, ``slip`` the
+    planes of :func:`sphframe.operators._slip`), added to ``out`` (and ``rate``) after it,
+    for the rows within the support of a Slip plane only: the pairs with a wall particle
+    behind a Slip plane are taken back out (the first pass's own terms, subtracted), and
+    the mirror images of the row's neighbours, of the wall particles in front of the
+    planes and of the particle itself are added. The Slip walls are mirrors: an image
+    carries its source's velocity with the normal part reversed relative to the wall's, so
+    a tangential velocity varying along the wall keeps its curvature in the sum. Every
+    image within the support comes from one of the row's own neighbours or the particle
+    (an image is never closer than its source), so no search is needed; corners take the
+    images through two or three planes. The image of a Dirichlet wall particle is that
+    particle as the row's own image sees it (the mirrored wall value, extrapolated from
+    the row's velocity); a flux particle's image carries the mirrored flux. Kept out of
+    the first pass so that a scene without Slip walls runs that loop as it was (the
+    images' bookkeeping in it cost the viscous pass a third of its time)."""
+    n = offsets.shape[0] - 1
+    m = u.shape[1]
+    has_rate = rate.shape[0] > 0
+    has_values = values.shape[0] > 0
+    has_coef = coef.shape[0] > 0
+    has_bc = kind.shape[0] > 0
+    has_div = divide.shape[0] > 0
+    dim = x.shape[1]
+    three = rz.ndim == 1
+    sn, so, sv, geo = slip
+    h = geo[0]
+    ka = geo[1]
+    r2max = (SUPPORT * h) ** 2
+    for i in nb.prange(n):
+        na, p0, p1, p2 = _slip_near(x, i, sn, so, SUPPORT * h)
+        if na == 0:
+            continue
+        nmask = (1 << na) - 1
+        g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
+        if has_div:
+            g = g / divide[i]
+        u0 = u[i, 0]
+        u1 = u[i, 1]
+        u2 = u[i, 2] if m == 3 else 0.0
+        vi = values[i] if has_values else 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        sr = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if has_values:
+                ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
+            else:
+                ck = coef[k] if has_coef else 1.0
+            # what the partner's images need: its velocity (a fluid particle), the wall
+            # value and beta (a Dirichlet one), the flux and its distance (Neumann)
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            beta = 1.0
+            flux = False
+            if jj < n_fluid:
                 a0 = u[jj, 0]
                 a1 = u[jj, 1]
                 a2 = u[jj, 2] if m == 3 else 0.0
             else:
-                if nmask > 0 and _slip_beyond(x, jj, sn, so, na, p0, p1, p2):
-                    continue                # the images stand in for it
                 kb = kind[jj] if has_bc else DROP
-                if kb == DIRICHLET:
+                behind = _slip_beyond(x, jj, sn, so, na, p0, p1, p2)
+                if kb == DIRICHLET or kb == SLIP:
                     di, db = wall_distances(x, i, jj, normal, offset, floor)
                     beta = 1.0 + db / di
                     q = vol[jj] * ck * f[k]
-                    sr -= q * beta
-                    s0 += q * (beta * (u0 - value[jj, 0]))
-                    s1 += q * (beta * (u1 - value[jj, 1]))
-                    if m == 3:
-                        s2 += q * (beta * (u2 - value[jj, 2]))
-                    if nmask == 0:
+                    if behind:
+                        # out again: the first pass's term of this pair
+                        sr += q * beta
+                        if kb == DIRICHLET:
+                            s0 -= q * (beta * (u0 - value[jj, 0]))
+                            s1 -= q * (beta * (u1 - value[jj, 1]))
+                            if m == 3:
+                                s2 -= q * (beta * (u2 - value[jj, 2]))
+                        else:
+                            en = 0.0
+                            for c in range(m):
+                                en += (u[i, c] - value[jj, c]) * normal[jj, c]
+                            s0 -= q * (beta * en * normal[jj, 0])
+                            s1 -= q * (beta * en * normal[jj, 1])
+                            if m == 3:
+                                s2 -= q * (beta * en * normal[jj, 2])
                         continue
                     a0 = value[jj, 0]
                     a1 = value[jj, 1]
                     a2 = value[jj, 2] if m == 3 else 0.0
-                elif kb == SLIP:
-                    # a Slip wall particle with no Slip plane near: cannot happen for a
-                    # pair within the support (the plane is nearer than the particle)
-                    continue
                 elif kb == NEUMANN:
                     di, db = wall_distances(x, i, jj, normal, offset, -np.inf)
                     q = vol[jj] * f[k]
-                    s0 += q * (-(di + db) * value[jj, 0])
-                    s1 += q * (-(di + db) * value[jj, 1])
-                    if m == 3:
-                        s2 += q * (-(di + db) * value[jj, 2])
-                    if nmask == 0:
+                    if behind:
+                        s0 -= q * (-(di + db) * value[jj, 0])
+                        s1 -= q * (-(di + db) * value[jj, 1])
+                        if m == 3:
+                            s2 -= q * (-(di + db) * value[jj, 2])
                         continue
                     flux = True
                     beta = -(di + db)
@@ -719,7 +801,6 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                 if fg == 0.0:
                     continue
                 if flux:
-                    # the image of a flux particle: the mirrored known flux
                     b0, b1, b2 = _slip_reflect(a0, a1, a2, sn, sv, mask, p0, p1, p2, 0.0)
                     q = vol[jj] * fg
                     s0 += q * (beta * b0)
@@ -736,46 +817,41 @@ def _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, v
                     if m == 3:
                         s2 += q * (u2 - b2)
                 else:
-                    # the image of a Dirichlet particle: the mirrored wall value, seen from
-                    # particle i as the particle itself sees it (the image of the pair of
-                    # i's own image and the wall particle)
                     sr -= q * beta
                     s0 += q * (beta * (u0 - b0))
                     s1 += q * (beta * (u1 - b1))
                     if m == 3:
                         s2 += q * (beta * (u2 - b2))
-        if nmask > 0:
-            # the particle's own images
-            # c_ii: the particle's own value (a per-pair coef with Slip planes is refused
-            # by the wrappers, which pass values instead)
-            cs = vi if has_values else 1.0
-            for mask in range(1, nmask + 1):
-                sx, sy, sz, ok = _slip_image(x, i, sn, so, mask, p0, p1, p2)
-                if not ok:
-                    continue
-                fg = _slip_f(0.0, 0.0, 0.0, sx, sy, sz, r2max, h, ka)
-                if fg == 0.0:
-                    continue
-                b0, b1, b2 = _slip_reflect(u0, u1, u2, sn, sv, mask, p0, p1, p2, 1.0)
-                q = vol[i] * cs * fg
-                sr -= 2.0 * q
-                s0 += q * (u0 - b0)
-                s1 += q * (u1 - b1)
-                if m == 3:
-                    s2 += q * (u2 - b2)
-        out[i, 0] = g * s0
-        out[i, 1] = g * s1
+        # the particle's own images, with its own coefficient (a per-pair coef with Slip
+        # planes is refused by the wrappers, which pass values instead)
+        cs = vi if has_values else 1.0
+        for mask in range(1, nmask + 1):
+            sx, sy, sz, ok = _slip_image(x, i, sn, so, mask, p0, p1, p2)
+            if not ok:
+                continue
+            fg = _slip_f(0.0, 0.0, 0.0, sx, sy, sz, r2max, h, ka)
+            if fg == 0.0:
+                continue
+            b0, b1, b2 = _slip_reflect(u0, u1, u2, sn, sv, mask, p0, p1, p2, 1.0)
+            q = vol[i] * cs * fg
+            sr -= 2.0 * q
+            s0 += q * (u0 - b0)
+            s1 += q * (u1 - b1)
+            if m == 3:
+                s2 += q * (u2 - b2)
+        out[i, 0] += g * s0
+        out[i, 1] += g * s1
         if m == 3:
-            out[i, 2] = g * s2
+            out[i, 2] += g * s2
         if has_rate:
-            rate[i] = g * sr
+            rate[i] += g * sr
 
 
 def laplacian_rate(offsets, j, rx, ry, rz, f, vol, x, coef, n_fluid, kind, normal, offset,
                    floor, norm, tr_a, divide, out, slip, values, mode):
     """:func:`_laplacian_rate_pairs`; with Slip planes in ``slip`` (a velocity's walls),
-    the rate of :func:`_laplacian_rows` with its mirror images (the same sum, taken from
-    its pass with a zero velocity; ``values`` and ``mode``: the per-particle coefficient
+    the rate of :func:`_laplacian_rows` and :func:`_slip_pass` (the same sums, taken from
+    their passes with a zero velocity; ``values`` and ``mode``: the per-particle coefficient
     and its mean, which the images need)."""
     if slip[0].shape[0] == 0:
         _laplacian_rate_pairs(offsets, j, f, vol, x, coef, n_fluid, kind, normal, offset,
@@ -785,8 +861,10 @@ def laplacian_rate(offsets, j, rx, ry, rz, f, vol, x, coef, n_fluid, kind, norma
     u = np.zeros((x.shape[0], dim))
     value = np.zeros((x.shape[0], dim))
     scratch = np.empty((out.shape[0], dim))
-    _laplacian_rows(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
-                    offset, floor, norm, tr_a, divide, scratch, out, values, mode, slip)
+    _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
+                    floor, norm, tr_a, divide, scratch, out, values, mode)
+    _slip_pass(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value, normal,
+               offset, floor, norm, tr_a, divide, scratch, out, values, mode, slip)
 
 
 @nb.njit(parallel=True, cache=True)
