@@ -204,12 +204,7 @@ def laplacian(state, nbrs, phi, out=None, *, coef=None, bc=None, norm="trace", d
     fused = not consistent and u.shape[1] in (2, 3)
     vals, mode = NONE, 0
     if values is not None:
-        if coef is not None:
-            raise ValueError("laplacian: give coef or values, not both")
-        if mean not in ("harmonic", "arithmetic", "defined"):
-            raise ValueError(f"laplacian: with values, mean must be 'harmonic', 'arithmetic' "
-                             f"or 'defined', got {mean!r}")
-        values = _particle_array(values, state, "laplacian", "values")
+        values = _coefficient_values(values, coef, mean, state, "laplacian")
         if fused:
             vals, mode = values, MEANS[mean]
         else:
@@ -265,12 +260,7 @@ def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", d
     slip = _slip(bc, nbrs, "laplacian_rate")
     vals, mode = NONE, 0
     if values is not None:
-        if coef is not None:
-            raise ValueError("laplacian_rate: give coef or values, not both")
-        if mean not in ("harmonic", "arithmetic", "defined"):
-            raise ValueError(f"laplacian_rate: with values, mean must be 'harmonic', "
-                             f"'arithmetic' or 'defined', got {mean!r}")
-        values = _particle_array(values, state, "laplacian_rate", "values")
+        values = _coefficient_values(values, coef, mean, state, "laplacian_rate")
         if slip is NO_SLIP:
             coef = pair_mean(state, nbrs, values, mean=mean)
         else:
@@ -284,6 +274,17 @@ def laplacian_rate(state, nbrs, out=None, *, coef=None, bc=None, norm="trace", d
                          kind, normal, offset, float(floor) * state.dx, NORMS[norm], tr_a, div,
                          res, slip, vals, mode)
     return res
+
+
+def _coefficient_values(values, coef, mean, state, owner):
+    """The per-particle coefficient ``values`` of a Laplacian, checked (not with ``coef``,
+    ``mean`` one of the simple means)."""
+    if coef is not None:
+        raise ValueError(f"{owner}: give coef or values, not both")
+    if mean not in ("harmonic", "arithmetic", "defined"):
+        raise ValueError(f"{owner}: with values, mean must be 'harmonic', 'arithmetic' or "
+                         f"'defined', got {mean!r}")
+    return _particle_array(values, state, owner, "values")
 
 
 def _bc_arrays(bc):

@@ -599,6 +599,26 @@ def laplacian_slip(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, va
             out[i, c] = g * s
 
 
+@nb.njit(cache=True, inline="always")
+def _row_start(i, norm, tr_a, dim, divide, u, values):
+    """A velocity row's factor ``g_i`` (over ``divide_i`` when given), its velocity and
+    its own coefficient (``values_i``; 0 without values)."""
+    g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
+    if divide.shape[0] > 0:
+        g = g / divide[i]
+    u2 = u[i, 2] if u.shape[1] == 3 else 0.0
+    return g, u[i, 0], u[i, 1], u2, values[i] if values.shape[0] > 0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _pair_coefficient(k, jj, n_fluid, vi, values, mode, coef):
+    """``c_ij`` of pair ``k``: the ``mode`` mean of ``values`` (a wall pair takes
+    ``vi``), else ``coef[k]`` (1 without)."""
+    if values.shape[0] > 0:
+        return _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
+    return coef[k] if coef.shape[0] > 0 else 1.0
+
+
 @nb.njit(parallel=True, cache=True)
 def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal, offset,
                     floor, norm, tr_a, divide, out, rate, values, mode):
@@ -617,29 +637,17 @@ def _laplacian_rows(offsets, j, f, vol, x, coef, u, n_fluid, kind, value, normal
     n = offsets.shape[0] - 1
     m = u.shape[1]
     has_rate = rate.shape[0] > 0
-    has_values = values.shape[0] > 0
-    has_coef = coef.shape[0] > 0
     has_bc = kind.shape[0] > 0
-    has_div = divide.shape[0] > 0
     dim = x.shape[1]
     for i in nb.prange(n):
-        g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
-        if has_div:
-            g = g / divide[i]
-        u0 = u[i, 0]
-        u1 = u[i, 1]
-        u2 = u[i, 2] if m == 3 else 0.0
-        vi = values[i] if has_values else 0.0
+        g, u0, u1, u2, vi = _row_start(i, norm, tr_a, dim, divide, u, values)
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         sr = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            if has_values:
-                ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
-            else:
-                ck = coef[k] if has_coef else 1.0
+            ck = _pair_coefficient(k, jj, n_fluid, vi, values, mode, coef)
             if jj < n_fluid:
                 q = vol[jj] * ck * f[k]
                 sr -= q
@@ -707,9 +715,7 @@ def _slip_pass(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value,
     m = u.shape[1]
     has_rate = rate.shape[0] > 0
     has_values = values.shape[0] > 0
-    has_coef = coef.shape[0] > 0
     has_bc = kind.shape[0] > 0
-    has_div = divide.shape[0] > 0
     dim = x.shape[1]
     three = rz.ndim == 1
     sn, so, sv, geo = slip
@@ -721,23 +727,14 @@ def _slip_pass(offsets, j, rx, ry, rz, f, vol, x, coef, u, n_fluid, kind, value,
         if na == 0:
             continue
         nmask = (1 << na) - 1
-        g = row_factor(norm, tr_a[i] if norm != NORM_PAIR else 0.0, dim)
-        if has_div:
-            g = g / divide[i]
-        u0 = u[i, 0]
-        u1 = u[i, 1]
-        u2 = u[i, 2] if m == 3 else 0.0
-        vi = values[i] if has_values else 0.0
+        g, u0, u1, u2, vi = _row_start(i, norm, tr_a, dim, divide, u, values)
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         sr = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            if has_values:
-                ck = _simple_mean(vi, values[jj], mode) if jj < n_fluid else vi
-            else:
-                ck = coef[k] if has_coef else 1.0
+            ck = _pair_coefficient(k, jj, n_fluid, vi, values, mode, coef)
             # what the partner's images need: its velocity (a fluid particle), the wall
             # value and beta (a Dirichlet one), the flux and its distance (Neumann)
             a0 = 0.0
