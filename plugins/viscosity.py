@@ -106,7 +106,6 @@ class Viscosity(Plugin):
         self._acc_t = np.zeros((nf, dim))
         self._grad_v = np.zeros((nf, dim, dim))
         self._grad_mu = np.zeros((nf, dim))
-        self._mu_ij = np.empty(0)
         self._v_seen = np.zeros((nf, dim))
         self._power = np.zeros(nf)
         # the velocity's wall condition (None without walls)
@@ -163,16 +162,9 @@ class Viscosity(Plugin):
         key = _geometry_key(nbrs)
         rate = self._rate
         if self._rate_key != key:                   # else the forces' own, same lists
-            if self._bc is not None and self._bc.slip_planes[0].shape[0]:
-                # free-slip walls: the mirror images take mu_i itself (one pass, as the
-                # forces' own)
-                op.laplacian_rate(state, nbrs, rate, values=state["mu"], mean="harmonic",
-                                  bc=self._bc, divide=state.rho)
-            else:
-                self._mu_ij = op.pair_buffer(self._mu_ij, nbrs)
-                mu_ij = op.pair_mean(state, nbrs, state["mu"], self._mu_ij)
-                op.laplacian_rate(state, nbrs, rate, coef=mu_ij, bc=self._bc,
-                                  divide=state.rho)
+            # mu itself, as the forces take it (free-slip walls' images need mu_i)
+            op.laplacian_rate(state, nbrs, rate, values=state["mu"], mean="harmonic",
+                              bc=self._bc, divide=state.rho)
             self._rate_key = key
         rmax = float(rate.max()) if state.n_fluid else 0.0
         if not rmax > 0.0:

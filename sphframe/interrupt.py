@@ -45,17 +45,16 @@ def handler(signum, frame):
 @contextmanager
 def stepping():
     """Mark a step: a signal that arrives during it is raised when it ends."""
-    global _steps, _pending
+    global _steps
     _steps += 1
     try:
         yield
     finally:
         _steps -= 1
-        if _steps == 0 and _pending is not None:
+        if _steps == 0:
             # also when the step failed: the interrupt is what the user asked for (the
             # failure stays in its context)
-            exc, _pending = _pending, None
-            raise exc
+            checkpoint()
 
 
 def interrupt_in(exc, depth=8):

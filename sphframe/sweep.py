@@ -582,6 +582,7 @@ def _plot_interfaces(ds, shape, stem, t_star, fmt, plt):
     ncol = min(4, len(cells))
     nrow = int(np.ceil(len(cells) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(3.2 * ncol, 1.9 * nrow), squeeze=False)
+    labels = [] if ref_shape is None else [ref_shape[3]]
     for a, idx in zip(axes.ravel(), cells):
         a.set_title(_case_label(ds, idx), fontsize=8)
         a.set_aspect("equal")
@@ -595,14 +596,13 @@ def _plot_interfaces(ds, shape, stem, t_star, fmt, plt):
                    ha="center", color="r")
             continue
         lines, x, ind, label = got
+        labels.append(label)
         _draw(a, lines, color="k", linewidth=1.2)
         _zoom(a, x, ind)
         a.set_title(f"{_case_label(ds, idx)}  {label}", fontsize=8)
     for a in axes.ravel()[len(cells):]:
         a.axis("off")
-    unit = "t*" if ref_shape is None or ref_shape[3].startswith("t*") else "t (s)"
-    if got is not None:
-        unit = "t*" if got[3].startswith("t*") else "t (s)"
+    unit = "t*" if any(lab.startswith("t*") for lab in labels) else "t (s)"
     fig.suptitle(f"interfaces at {unit} = {t_star:g} (black; blue: reference)", fontsize=9)
     fig.tight_layout()
     name = f"{stem}-interfaces.{fmt}"
