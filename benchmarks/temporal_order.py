@@ -14,11 +14,12 @@ rearrangement alone puts between two runs (the noise floor of the measure).
 
 ``square-drop`` (nx = 40, dt = 0.002 ... 0.00025, reference 0.00003125, t to one
 capillary time t_c): the shape's relaxation recorded every t_c / 40, as the spread of the
-outline radius (``outline_radius_cv``, std/mean of R(theta) over 36 sectors) and as the
-interface length (``surface_energy / gamma``); the difference is the mean absolute
-deviation of the series from the reference's, relative to the series' own change. (The
-second-moment deformation ``(A - B)/(A + B)`` stays at 1e-11: a square's moments are
-those of a circle.)
+outline radius (``outline_radius_cv``, std/mean of R(theta) over 36 sectors), as the
+interface length (``surface_energy / gamma``) and as the drop's fourth angular moment
+(``mode4``, the square's own mode, an integral over the drop's particles); the difference
+is the mean absolute deviation of the series from the reference's, relative to the
+series' own change. (The second-moment deformation ``(A - B)/(A + B)`` stays at 1e-11: a
+square's moments are those of a circle.)
 
 Prints per scheme the differences, the orders between consecutive steps and their
 least-squares slope; wall times are on whatever load the machine has (given beside).
@@ -61,6 +62,19 @@ def fourier_grid(x, v, modes=2, n=64, length=1.0):
     return (np.exp(w * (np.outer(gx, kx) + np.outer(gy, ky))) @ c).real
 
 
+def mode4(ds, phase=1):
+    """The drop's fourth angular moment at each record, ``sum r^4 cos 4 theta / sum r^4``
+    over its particles about their centroid (theta from the x axis): the square's mode,
+    an integral over the drop like the second moments, so the particles that cross the
+    outline move it little (the radius spread takes every sector's outermost particle)."""
+    inside = ds.phase.values == phase
+    x = ds.position.values[:, inside, :]
+    d = x - x.mean(axis=1, keepdims=True)
+    r2 = (d ** 2).sum(axis=2)
+    theta = np.arctan2(d[..., 1], d[..., 0])
+    return (r2 ** 2 * np.cos(4.0 * theta)).sum(axis=1) / (r2 ** 2).sum(axis=1)
+
+
 def l1(a, b):
     return float(np.mean(np.linalg.norm(a - b, axis=1)) / np.mean(np.linalg.norm(b, axis=1)))
 
@@ -82,6 +96,7 @@ def run(case, scheme, nx, dt):
         t_c = float(np.sqrt(sc.meta["rho"] * sc.meta["r"] ** 3 / sc.meta["gamma"]))
         ds = sim.run(t_c, t_c / 40)
         out = {k: ds[k].values[1:] for k in ("outline_radius_cv", "surface_energy")}
+        out["mode4"] = mode4(ds)[1:]
     return out, sim.state.step, time.perf_counter() - t0
 
 

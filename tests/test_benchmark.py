@@ -201,3 +201,24 @@ def test_a_perturbed_step_moves_the_particles_in_proportion_at_first():
         assert small["particle"][k] > 0.0
         ratio = large["particle"][k] / small["particle"][k]
         assert 50.0 < ratio < 200.0, (k, ratio)
+
+
+def test_the_fourth_moment_of_a_square_is_its_analytic_value_and_of_a_circle_zero():
+    """benchmarks/temporal_order.py's square-drop measure: for a filled square (side 2a)
+    sum r^4 cos 4 theta / sum r^4 is -(16/15) / (112/45) = -3/7 = -0.4286; for a filled
+    disc 0 by symmetry; only the drop's phase counts."""
+    import numpy as np
+    import xarray as xr
+
+    mod = _bench("temporal_order")
+    g = (np.arange(160) + 0.5) / 160 - 0.5
+    x, y = (a.ravel() for a in np.meshgrid(g, g, indexing="ij"))
+    square = np.stack([x, y], axis=1) + 3.0
+    disc = square[np.hypot(x, y) < 0.5]
+    outside = np.full((50, 2), 7.0) + np.random.default_rng(1).random((50, 2))
+    for body, want in ((square, -3.0 / 7.0), (disc, 0.0)):
+        pos = np.concatenate([body, outside])[None]
+        phase = np.r_[np.ones(len(body), int), np.zeros(len(outside), int)]
+        ds = xr.Dataset({"position": (("time", "particle", "spatial"), pos)},
+                        coords={"phase": ("particle", phase)})
+        assert abs(mod.mode4(ds)[0] - want) < 2e-3
