@@ -129,6 +129,7 @@ import math
 
 import numpy as np
 
+from sphframe import diagnostics as dg
 from sphframe import operators as op
 from sphframe.boundary import Dirichlet
 from sphframe.geometry import SIDE_AXIS, sides_for
@@ -268,6 +269,7 @@ class EHD(Plugin):
         state["eps"][nf:] = eps[bulk]
         state["sigma"][nf:] = sig[bulk]
         self._bc = state.boundary("phi")
+        self._lo, self._period = dg.scene_period(scene)
         self._h, self._dx = state.h, state.dx
         self._multi = len(set(eps.tolist())) > 1 or len(set(sig.tolist())) > 1
         self._dist = np.full(nf, np.inf)
@@ -377,7 +379,8 @@ class EHD(Plugin):
         inside = self._dispersed[state.phase[:nf]]
         if not np.any(inside) or self.field_axis is None:
             return out
-        x = state.x[:nf]
+        # one body across a periodic side (the positions are wrapped into the box)
+        x = dg.about_phase(state.x[:nf], inside, vol, self._lo, self._period)
         w = vol[inside]
         c = (x[inside] * w[:, None]).sum(axis=0) / w.sum()
         d = x[inside] - c

@@ -119,6 +119,7 @@ class Interface(Plugin):
     @hookimpl
     def sph_configure(self, scene, state):
         self._disp = scene.dispersed
+        self._lo, self._period = dg.scene_period(scene)
         self._mu = max(f.mu for f in scene.fluids)
         self._gamma = 0.0 if self.gamma is None else self.gamma
         if "surface_tension" in scene.plugin_names:
@@ -130,9 +131,10 @@ class Interface(Plugin):
         """The fluid particles' positions and volumes, the dispersed phase's mask, its
         volume-weighted mean velocity and the largest speed of any fluid particle."""
         nf = state.n_fluid
-        x = state.x[:nf]
         vol = state.vol[:nf]
         inside = self._disp[state.phase[:nf]]
+        # one body across a periodic side (the positions are wrapped into the box)
+        x = dg.about_phase(state.x[:nf], inside, vol, self._lo, self._period)
         v = state.v[:nf]
         w = vol[inside]
         vmean = (v[inside] * w[:, None]).sum(axis=0) / w.sum()
@@ -151,10 +153,11 @@ class Interface(Plugin):
         dp, pin, pout = dg.pressure_jump(x, state.p[:state.n_fluid], vol, inside, radius,
                                          self.band * state.h)
         self._warn_no_jump(dp, state)
+        cw = dg.wrapped(c, self._lo, self._period)
         out = {
             "drop_area": (a, "m2", "area of the dispersed phase"),
-            "drop_centroid_x": (float(c[0]), "m", "centroid of the dispersed phase, x"),
-            "drop_centroid_y": (float(c[1]), "m", "centroid of the dispersed phase, y"),
+            "drop_centroid_x": (float(cw[0]), "m", "centroid of the dispersed phase, x"),
+            "drop_centroid_y": (float(cw[1]), "m", "centroid of the dispersed phase, y"),
             "drop_major_axis": (big, "m", "major diameter from second moments"),
             "drop_minor_axis": (small, "m", "minor diameter from second moments"),
             "drop_angle": (ang, "rad", "angle of the major axis from +x"),
@@ -215,8 +218,9 @@ class Interface(Plugin):
                                     self.band * state.h)
         self._warn_no_jump(dp, state)
         out = {"drop_volume": (v3, "m3", "volume of the dispersed phase")}
+        cw = dg.wrapped(c, self._lo, self._period)
         for k, ax in enumerate("xyz"):
-            out[f"drop_centroid_{ax}"] = (float(c[k]), "m",
+            out[f"drop_centroid_{ax}"] = (float(cw[k]), "m",
                                           f"centroid of the dispersed phase, {ax}")
         for k, name in enumerate(("major", "middle", "minor")):
             out[f"drop_{name}_axis"] = (float(diam[k]), "m",

@@ -50,6 +50,49 @@ def colour_area(vol, colour) -> float:
     return float((vol * colour).sum())
 
 
+def scene_period(scene):
+    """``(lo, period)`` of the scene's domain: its lower corner and, per axis, the length
+    of a periodic axis (0 on an open one), as the particles' positions are wrapped."""
+    from .geometry import SIDE_AXIS
+
+    lo = np.asarray(scene.domain.lo, dtype=float)
+    size = np.asarray(scene.domain.size, dtype=float)
+    period = np.zeros(scene.dim)
+    for side, kind in scene.side_kinds.items():
+        if kind == "periodic":
+            period[SIDE_AXIS[side][0]] = size[SIDE_AXIS[side][0]]
+    return lo, period
+
+
+def about_phase(x, inside, vol, lo, period):
+    """``x`` with each periodic axis recentred on the phase: the axis's window moved so
+    that the phase's circular mean position (volume-weighted) sits in its middle, each
+    position taken by the image inside that window. A drop across a periodic side is then
+    one body, so its moments, bands and contours are those of the drop and not of two
+    halves at opposite sides of the box. ``x`` itself when no axis is periodic (or the
+    phase is empty)."""
+    if not np.any(period > 0.0) or not np.any(inside):
+        return x
+    out = np.array(x, dtype=float)
+    w = vol[inside]
+    for k in np.flatnonzero(period > 0.0):
+        length = period[k]
+        theta = 2.0 * np.pi * (x[inside, k] - lo[k]) / length
+        turn = math.atan2((w * np.sin(theta)).sum(), (w * np.cos(theta)).sum())
+        centre = lo[k] + length * ((turn / (2.0 * np.pi)) % 1.0)
+        out[:, k] = centre + np.mod(x[:, k] - centre + 0.5 * length, length) - 0.5 * length
+    return out
+
+
+def wrapped(c, lo, period):
+    """The point ``c`` mapped into the box on its periodic axes (a centroid taken from
+    :func:`about_phase` positions may lie just outside it)."""
+    c = np.array(c, dtype=float)
+    per = period > 0.0
+    c[per] = lo[per] + np.mod(c[per] - lo[per], period[per])
+    return c
+
+
 def centroid(x, vol, inside) -> np.ndarray:
     w = vol[inside]
     return (x[inside] * w[:, None]).sum(axis=0) / w.sum()
