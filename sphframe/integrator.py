@@ -144,9 +144,16 @@ class Simulation:
         return [n for n, s in self.state.specs.items() if s.saved]
 
     def plugin_attrs(self) -> dict:
+        """Each plugin's settings by name (``sph_history_attrs``); a plugin that reports
+        none (any object with hook implementations) is listed with ``{}``, so that a
+        restart still sees it come or go."""
+        from .registry import plugin_name
+
         out = {}
         for d in self.pm.hook.sph_history_attrs(scene=self.scene):
             out.update(d or {})
+        for p in self.scene.plugins:
+            out.setdefault(plugin_name(p), {})
         return out
 
     def scene_attrs(self) -> dict:

@@ -102,6 +102,10 @@ def _scene_differences(attrs, sim) -> list[str]:
             keys = sorted(set(theirs) | set(mine))
             out += [k for k in keys if theirs.get(k) != mine.get(k)]
         elif attr == "plugins":
+            # a plugin the file names in plugin_names but whose settings it does not
+            # hold (written before every plugin was listed) counts as present there
+            for k in (attrs.get("plugin_names") or "").split():
+                theirs.setdefault(k, mine.get(k, {}))
             out += [f"plugin {k}" for k in _plugin_differences(theirs, mine, sim)]
         else:
             keys = sorted(set(theirs) | set(mine))
@@ -113,9 +117,8 @@ def _plugin_differences(theirs, mine, sim) -> list[str]:
     """The plugins that act on the state (:func:`sphframe.registry.acts_on_state`) and
     are in only one of a history and ``sim``, or in both with other settings. A plugin
     that only reads the state (diagnostics) may come, go or change; one that is only in
-    the history and not known here is let pass, with a warning."""
-    import logging
-
+    the history and not known here counts as a difference (whether it acted cannot be
+    told: continuing without a force it applied would change the physics in silence)."""
     from .registry import acts_on_state, plugin_class, plugin_name
 
     here = {plugin_name(p): p for p in sim.pm.get_plugins()}
@@ -133,9 +136,8 @@ def _plugin_differences(theirs, mine, sim) -> list[str]:
             continue
         plugin = plugin_class(k)                    # only in the history
         if plugin is None:
-            logging.getLogger("sphframe").warning(
-                "restart: the history's plugin %r is not in this scene and not known here; "
-                "continuing without it", k)
+            out.append(f"{k!r} (in the history's scene, not known here: install or "
+                       f"register it)")
         elif acts_on_state(plugin):
             out.append(f"{k!r} (in the history's scene, not in this one)")
     return out

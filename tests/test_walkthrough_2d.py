@@ -2,9 +2,11 @@
 a user expects; every test here failed on the code before its mend."""
 
 import numpy as np
+import pytest
 
-from sphframe import Box, Circle, Fluid, Scene, Simulation
+from sphframe import Box, Circle, Fluid, HistoryError, Scene, Simulation, hookimpl, register_plugin
 from sphframe.plugins import EHD, Interface, Periodic, SurfaceTension, Walls
+from sphframe.registry import unregister_plugin
 
 
 def test_drop_diagnostics_follow_a_drop_across_a_periodic_side():
@@ -46,3 +48,57 @@ def _carried_drop(r, side, u):
                volume_relaxation_time=0.04,
                initial_velocity=lambda x: np.tile([u, 0.0], (x.shape[0], 1)))
     return Simulation(sc, threads=1).run(t_end=0.2, output_every=0.05, progress=False)
+
+
+class _Push:
+    """A plain object with a hook implementation (no Plugin base, no history attrs)."""
+
+    @hookimpl
+    def sph_forces(self, state, acc):
+        acc[:, 0] += 0.3
+
+
+def _pushed(push):
+    return Scene(domain=Box(1.0, 1.0), dx=1 / 12, fluids=[Fluid("w", rho=1000.0, mu=0.01)],
+                 physics=["viscosity"] + ([push] if push is not None else []),
+                 boundaries=[Periodic("x", "y")])
+
+
+def test_a_restart_without_a_plain_object_plugin_that_wrote_the_history_is_refused(tmp_path):
+    """A force given as a plain object with @hookimpl methods is recorded, so a restart
+    without it (or with it added) is refused by name; with it, the restart goes on.
+    Before: the force stopped at the restart point in silence (mean u 0.06 instead of
+    0.12)."""
+    out = str(tmp_path / "push.nc")
+    Simulation(_pushed(_Push()), threads=1).run(t_end=0.1, output_every=0.05, out=out,
+                                                progress=False)
+    with pytest.raises(HistoryError, match="plugin '_push'"):
+        Simulation(_pushed(None), threads=1).restart(out)
+    h = Simulation(_pushed(_Push()), threads=1).restart(out).run(
+        t_end=0.2, output_every=0.05, out=out, progress=False)
+    u = h.velocity.values[-1, :, 0].mean()
+    assert abs(u - 0.3 * 0.2) < 1e-9, u
+    out2 = str(tmp_path / "none.nc")
+    Simulation(_pushed(None), threads=1).run(t_end=0.05, output_every=0.05, out=out2,
+                                             progress=False)
+    with pytest.raises(HistoryError, match="plugin '_push'"):
+        Simulation(_pushed(_Push()), threads=1).restart(out2)
+
+
+def test_a_restart_from_a_history_whose_plugin_is_not_known_here_is_refused(tmp_path):
+    """A plugin registered by name when the history was written, and not known in the
+    restarting process (a notebook's, or an entry point not installed here): refused,
+    saying to install or register it. Before: a log warning, and the run went on without
+    the force while the file's plugin_names still listed it."""
+    class WalkPush(_Push):
+        name = "walkpush"
+
+    register_plugin("walkpush", WalkPush)
+    try:
+        out = str(tmp_path / "push.nc")
+        Simulation(_pushed("walkpush"), threads=1).run(t_end=0.05, output_every=0.05,
+                                                       out=out, progress=False)
+    finally:
+        unregister_plugin("walkpush")
+    with pytest.raises(HistoryError, match="'walkpush' .*not known here: install or register"):
+        Simulation(_pushed(None), threads=1).restart(out)
