@@ -158,6 +158,9 @@ class Runner:
         self.state = self.model.state
         self.dt_floor = 0.0
         self.resumed_from = None
+        #: the step a run of this simulation ended at -> the history it wrote (the next
+        #: run into the same file from that step appends)
+        self._continues = {}
         self._good = None
 
     # ---- one guarded step -------------------------------------------------------------
@@ -318,8 +321,10 @@ class Runner:
             fd, tmp = tempfile.mkstemp(suffix=".nc", prefix="sphframe-")
             os.close(fd)
             out = tmp
-        append = (self.resumed_from is not None
-                  and os.path.abspath(os.fspath(out)) == self.resumed_from)
+        path = os.path.abspath(os.fspath(out))
+        # after a restart from this file, or a run of this simulation that ended in it at
+        # the current step (a notebook's second leg): the records go on, none is wiped
+        append = path in (self.resumed_from, self._continues.get(st.step))
         try:
             writer = HistoryWriter(out, sim, mode="a" if append else "w")
         except BaseException:
@@ -384,6 +389,8 @@ class Runner:
                 else:
                     log.warning("the run ended early; its %d steps so far are in %s", steps,
                                 tmp)
+        if tmp is None:
+            self._continues = {st.step: path}
         log.info("reached t = %g s in %d steps%s", st.t, steps,
                  "" if tmp is not None else f"; history in {out}")
         ds = open_history(out).load()

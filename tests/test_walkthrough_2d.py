@@ -4,7 +4,17 @@ a user expects; every test here failed on the code before its mend."""
 import numpy as np
 import pytest
 
-from sphframe import Box, Circle, Fluid, HistoryError, Scene, Simulation, hookimpl, register_plugin
+from sphframe import (
+    Box,
+    Circle,
+    Fluid,
+    HistoryError,
+    Scene,
+    Simulation,
+    hookimpl,
+    open_history,
+    register_plugin,
+)
 from sphframe.plugins import EHD, Interface, Periodic, SurfaceTension, Walls
 from sphframe.registry import unregister_plugin
 
@@ -102,3 +112,19 @@ def test_a_restart_from_a_history_whose_plugin_is_not_known_here_is_refused(tmp_
         unregister_plugin("walkpush")
     with pytest.raises(HistoryError, match="'walkpush' .*not known here: install or register"):
         Simulation(_pushed(None), threads=1).restart(out)
+
+
+def test_a_second_run_of_a_simulation_into_its_own_history_appends(tmp_path):
+    """Continuing a Simulation in a notebook, run to 0.1 then to 0.2 into the same file,
+    keeps the first leg's records and returns them all, as a restart from the file would.
+    Before: the file held only the second leg's. Another file, or a file of another
+    simulation, is written afresh."""
+    out = str(tmp_path / "two.nc")
+    sim = Simulation(_pushed(_Push()), threads=1)
+    sim.run(t_end=0.1, output_every=0.05, out=out, progress=False)
+    h = sim.run(t_end=0.2, output_every=0.05, out=out, progress=False)
+    np.testing.assert_allclose(h.time.values, [0.0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
+    np.testing.assert_allclose(open_history(out).time.values, h.time.values)
+    other = Simulation(_pushed(_Push()), threads=1)
+    h2 = other.run(t_end=0.05, output_every=0.05, out=out, progress=False)
+    np.testing.assert_allclose(h2.time.values, [0.0, 0.05], atol=1e-12)
