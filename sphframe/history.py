@@ -358,6 +358,12 @@ class HistoryWriter:
             ds.setncattr(key, val)
         ds.plugins = to_json(sim.plugin_attrs())
         ds.plugin_names = " ".join(sim.scene.plugin_names)
+        # the ones that change the state or the step: a restart refuses to go on without
+        # one of these, even where its code is not installed (the others only read)
+        from .registry import acts_on_state, plugin_name
+
+        ds.acting_plugins = " ".join(plugin_name(p) for p in sim.scene.plugins
+                                     if acts_on_state(p))
         ds.scene = to_json(sim.scene_attrs())
         scheme = getattr(sim, "scheme_attrs", None)
         if scheme is not None:

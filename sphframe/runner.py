@@ -106,19 +106,23 @@ def _scene_differences(attrs, sim) -> list[str]:
             # hold (written before every plugin was listed) counts as present there
             for k in (attrs.get("plugin_names") or "").split():
                 theirs.setdefault(k, mine.get(k, {}))
-            out += [f"plugin {k}" for k in _plugin_differences(theirs, mine, sim)]
+            acting = attrs.get("acting_plugins")
+            acting = None if acting is None else set(acting.split())
+            out += [f"plugin {k}" for k in _plugin_differences(theirs, mine, sim, acting)]
         else:
             keys = sorted(set(theirs) | set(mine))
             out += [f"{attr} {k!r}" for k in keys if theirs.get(k) != mine.get(k)]
     return out
 
 
-def _plugin_differences(theirs, mine, sim) -> list[str]:
+def _plugin_differences(theirs, mine, sim, acting=None) -> list[str]:
     """The plugins that act on the state (:func:`sphframe.registry.acts_on_state`) and
     are in only one of a history and ``sim``, or in both with other settings. A plugin
-    that only reads the state (diagnostics) may come, go or change; one that is only in
-    the history and not known here counts as a difference (whether it acted cannot be
-    told: continuing without a force it applied would change the physics in silence)."""
+    that only reads the state (diagnostics) may come, go or change. One that is only in
+    the history and not known here counts when the history lists it among the plugins
+    that acted (``acting``, its ``acting_plugins`` attribute), or when the history does
+    not say (None: an older file): continuing without a force it applied would change
+    the physics in silence."""
     from .registry import acts_on_state, plugin_class, plugin_name
 
     here = {plugin_name(p): p for p in sim.pm.get_plugins()}
@@ -136,8 +140,9 @@ def _plugin_differences(theirs, mine, sim) -> list[str]:
             continue
         plugin = plugin_class(k)                    # only in the history
         if plugin is None:
-            out.append(f"{k!r} (in the history's scene, not known here: install or "
-                       f"register it)")
+            if acting is None or k in acting:
+                out.append(f"{k!r} (in the history's scene, acting on the state, and not "
+                           f"known here: install or register it)")
         elif acts_on_state(plugin):
             out.append(f"{k!r} (in the history's scene, not in this one)")
     return out
