@@ -78,6 +78,12 @@ class Walls(Plugin):
                 raise ValueError(f"walls: velocity['{side}'] must be a 3-vector: '{side}' "
                                  f"is a side of a 3D domain; got {vel!r}")
             axis, _ = SIDE_AXIS[side]
+            if self.kinds[side] == "free-slip" and np.any(u != 0.0):
+                # a free-slip wall transmits no shear: its motion along itself would be
+                # accepted and have no effect
+                raise ValueError(f"walls: velocity['{side}'] = {tuple(u.tolist())} on a "
+                                 f"free-slip side moves nothing (a free-slip wall transmits "
+                                 f"no shear); make '{side}' 'no-slip' for a moving wall")
             if u[axis] != 0.0:
                 raise ValueError(f"walls: velocity['{side}'] = {tuple(u.tolist())} has a component "
                                  f"normal "

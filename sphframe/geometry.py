@@ -193,6 +193,10 @@ class Ellipse(Shape):
             raise ValueError(f"Ellipse semi-axes must be positive, got a={self.a!r}, b={self.b!r}")
         object.__setattr__(self, "a", float(self.a))
         object.__setattr__(self, "b", float(self.b))
+        if not (_real(self.angle) and math.isfinite(self.angle)):
+            raise ValueError(f"Ellipse angle must be a finite number of radians, got "
+                             f"{self.angle!r}")
+        object.__setattr__(self, "angle", float(self.angle))
 
     def contains(self, x):
         c = np.asarray(self.center, dtype=float)

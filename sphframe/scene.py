@@ -21,6 +21,10 @@ from .geometry import (
 )
 from .kernel import H_FACTOR
 
+#: the most fluid particles a scene may have: about 250 GB of state at 5 kB a particle,
+#: beyond any one machine (a finer dx ended in numpy's MemoryError, naming no dx)
+MAX_PARTICLES = 50_000_000
+
 #: what a boundary plugin claims a side as (hook ``sph_sides``)
 SIDE_KINDS = ("wall", "periodic")
 
@@ -197,6 +201,14 @@ class Scene:
                 f"Scene: dx = {self.dx:g} leaves {' x '.join(map(str, counts))} particles; "
                 f"at least {MIN_PARTICLES_ACROSS} across each side are needed "
                 f"(dx <= {min(self.domain.size) / MIN_PARTICLES_ACROSS:g})")
+        total = math.prod(counts)
+        if total > MAX_PARTICLES:
+            # the lattice alone would not fit (numpy's allocation error names no dx)
+            smallest = (float(np.prod(self.domain.size)) / MAX_PARTICLES) ** (1.0 / len(counts))
+            raise ValueError(
+                f"Scene: dx = {self.dx:g} gives {' x '.join(map(str, counts))} = {total:.3g} "
+                f"fluid particles, out of range (at most {MAX_PARTICLES:.0e}, about 5 kB "
+                f"each); take dx >= {smallest:.3g}")
         self.cfl = check_number("Scene", "cfl", self.cfl, lo=0.0, hi=1.0, lo_open=True)
         self.dt_max = check_number("Scene", "dt_max", self.dt_max, lo=0.0, lo_open=True,
                                    allow_none=True)
@@ -206,6 +218,15 @@ class Scene:
                                      lo_open=True)
         self.dt_fixed = check_number("Scene", "dt_fixed", self.dt_fixed, lo=0.0, lo_open=True,
                                      allow_none=True)
+        if self.dt_min is not None and self.dt_max is not None and self.dt_min > self.dt_max:
+            raise ValueError(f"Scene: dt_min = {self.dt_min:g} s is above dt_max = "
+                             f"{self.dt_max:g} s: no step could be taken; dt_min must be "
+                             f"<= dt_max")
+        if self.dt_min is not None and self.dt_fixed is not None and (
+                self.dt_fixed < self.dt_min):
+            raise ValueError(f"Scene: dt_fixed = {self.dt_fixed:g} s is below dt_min = "
+                             f"{self.dt_min:g} s, which would stop the run at its first "
+                             f"step; dt_fixed must be >= dt_min")
         self.max_kinetic_energy = check_number("Scene", "max_kinetic_energy",
                                                self.max_kinetic_energy, lo=0.0, lo_open=True,
                                                allow_none=True)

@@ -43,9 +43,10 @@ def limit_mistake(lim) -> str:
             dt = float(dt)
         except (TypeError, ValueError):
             return number
-    if dt is not None and dt <= 0.0:
-        # a finite limit of zero or less is a plugin's bug (None or inf: no limit; NaN, from
-        # a state gone bad, is left to the guards, which say why)
+    if dt is not None and not dt > 0.0:
+        # zero, less, or NaN (a 0/0 in the plugin's formula: the run would go on without
+        # the limit in silence) is the plugin's bug; None or inf: no limit. The guards see
+        # a state gone bad after the step that made it, before any limit of it is asked.
         return (f"returned dt = {dt!r} s for {reason!r}; a limit must be a positive number "
                 f"of seconds, or None for none")
     return ""

@@ -7,6 +7,7 @@ import pytest
 from sphframe import (
     Box,
     Circle,
+    Ellipse,
     Fluid,
     HistoryError,
     Scene,
@@ -128,3 +129,43 @@ def test_a_second_run_of_a_simulation_into_its_own_history_appends(tmp_path):
     other = Simulation(_pushed(_Push()), threads=1)
     h2 = other.run(t_end=0.05, output_every=0.05, out=out, progress=False)
     np.testing.assert_allclose(h2.time.values, [0.0, 0.05], atol=1e-12)
+
+
+def _box(**kw):
+    d = dict(domain=Box(1.0, 1.0), dx=1 / 16, fluids=[Fluid("b", rho=1000.0, mu=0.1)],
+             physics=["viscosity"], boundaries=[Walls()])
+    d.update(kw)
+    return Scene(**d)
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda: Walls(bottom="no-slip", top="free-slip", velocity={"top": (1.0, 0.0)}),
+     r"velocity\['top'\] = \(1.0, 0.0\) on a free-slip side moves nothing"),
+    (lambda: Ellipse((0.5, 0.5), 0.2, 0.1, angle="abc"),
+     "Ellipse angle must be a finite number of radians, got 'abc'"),
+    (lambda: Ellipse((0.5, 0.5), 0.2, 0.1, angle=float("nan")),
+     "Ellipse angle must be a finite number of radians, got nan"),
+    (lambda: _box(dt_min=1.0, dt_max=0.001), "dt_min = 1 s is above dt_max = 0.001 s"),
+    (lambda: _box(dt_fixed=1e-5, dt_min=1e-3), "dt_fixed = 1e-05 s is below dt_min"),
+    (lambda: _box(dx=1e-5), r"dx = 1e-05 gives 100000 x 100000 = 1e\+10 fluid particles, "
+                            r"out of range \(at most 5e\+07"),
+])
+def test_inputs_the_walkthrough_found_are_refused_at_construction_by_name(make, needle):
+    """Each used to pass construction and then be ignored (a free-slip wall's velocity),
+    fail deep (math's TypeError, a 74.5 GiB MemoryError) or stop the run at its second step
+    with a suggestion that pointed the wrong way."""
+    with pytest.raises(ValueError, match=needle):
+        make()
+
+
+class _NanLimit:
+    @hookimpl
+    def sph_dt_limit(self, state, nbrs):
+        return (float("nan"), "my stability limit")
+
+
+def test_a_nan_time_step_limit_of_a_plugin_is_refused_naming_it():
+    """A 0/0 in a plugin's limit: refused when the simulation is built, naming the plugin
+    (before, the limit was dropped and the run went on at the others)."""
+    with pytest.raises(ValueError, match="plugin '_nanlimit': sph_dt_limit returned dt = nan"):
+        Simulation(_box(physics=["viscosity", _NanLimit()]), threads=1)
