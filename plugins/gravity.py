@@ -3,11 +3,17 @@
 Energy budget: the diagnostic ``gravitational_energy`` is ``-sum_i m_i g . x_i`` (J m-1
 in 2D, J in 3D, ``m_i = rho_i V_i``), zero at the origin. Along a periodic axis a position
 is no potential (it wraps at the seam, and a flow driven through the axis gains energy
-without end): there the term is minus the work the force has done, ``W = sum_i int m_i
-g_p . v_i dt`` over the periodic components ``g_p``, accumulated per particle at the end
-of every step in the saved field ``gravity_work`` (declared only for such a scene), so
-that a restart continues it and the budget ``energy_total`` stays closed (a Poiseuille
-channel: the force's work equals the viscous dissipation once the flow is steady)."""
+without end): there the term is minus the work the force has done, ``W = sum_i m_i g_p . (v_i^n +
+v_i^{n+1}) / 2 dt`` over the periodic components ``g_p``: the step's mean velocity, the
+one whose product with the force's kick ``g dt`` is the kinetic energy it adds. It is
+accumulated per particle at the end of every step in the saved field ``gravity_work``
+(declared only for such a scene, with ``gravity_last_v``, the velocities at the end of
+the last step), so that a restart continues it and the budget ``energy_total`` stays
+closed (a Poiseuille channel: the force's work equals the viscous dissipation once the
+flow is steady). The end-of-step velocity alone, ``m g_p . v^{n+1} dt``, which this
+replaced, left the budget open by about the kinetic energy over the number of steps (a
+free fall in a periodic box: half the kinetic energy after two steps); the displacement
+``g_p . dx`` would count the shifting's moves as work."""
 
 from __future__ import annotations
 
@@ -71,7 +77,10 @@ class Gravity(Plugin):
         return [FieldSpec("gravity_work", (), units=extensive_unit("J", scene.dim),
                           saved=True, owner=self.name,
                           long_name="work of gravity along the periodic axes on the particle, "
-                                    "int m g_p . v dt")]
+                                    "sum of m g_p . (v^n + v^{n+1}) / 2 dt over the steps"),
+                # the last step's end (rolled back, re-sorted and restored with the state)
+                FieldSpec("gravity_last_v", ("dim",), units="m s-1", owner=self.name,
+                          long_name="velocity at the end of the last step")]
 
     @hookimpl
     def sph_configure(self, scene, state):
@@ -79,13 +88,23 @@ class Gravity(Plugin):
         self._g_per = self._periodic_part(scene)
         self._g_pot = self.g - self._g_per          # the components with a potential
         self._has_work = state.has("gravity_work")
+        if self._has_work:
+            state["gravity_last_v"][:] = state.v
+
+    @hookimpl
+    def sph_restarted(self, state):
+        if self._has_work:
+            state["gravity_last_v"][:] = state.v
 
     @hookimpl
     def sph_after_step(self, state):
         if self._has_work:
             nf = state.n_fluid
             m = state.rho[:nf] * state.vol[:nf]
-            state["gravity_work"][:nf] += state.dt * m * (state.v[:nf] @ self._g_per)
+            last = state["gravity_last_v"]
+            mean = 0.5 * (last[:nf] + state.v[:nf])
+            state["gravity_work"][:nf] += state.dt * m * (mean @ self._g_per)
+            last[:nf] = state.v[:nf]
 
     @hookimpl
     def sph_forces(self, acc):

@@ -169,3 +169,20 @@ def test_a_nan_time_step_limit_of_a_plugin_is_refused_naming_it():
     (before, the limit was dropped and the run went on at the others)."""
     with pytest.raises(ValueError, match="plugin '_nanlimit': sph_dt_limit returned dt = nan"):
         Simulation(_box(physics=["viscosity", _NanLimit()]), threads=1)
+
+
+@pytest.mark.parametrize("scheme", ["balanced", "ipc2"])
+def test_a_free_fall_through_a_periodic_box_keeps_its_energy_budget_closed(scheme):
+    """Gravity along periodic axes takes its work with the step's mean velocity: a free
+    fall (no dissipation) turns all of it into kinetic energy, step by step. Before, the
+    end-of-step velocity left the budget open by KE / steps (half of KE after 2 steps)."""
+    from sphframe.plugins import Gravity
+
+    sc = Scene(domain=Box(1.0, 1.0), dx=1 / 16, fluids=[Fluid("w", rho=1000.0, mu=0.01)],
+               physics=["viscosity", Gravity(g=(0.5, -9.81))],
+               boundaries=[Periodic("x", "y")])
+    h = Simulation(sc, threads=1, scheme=scheme).run(t_end=0.1, output_every=0.025,
+                                                     progress=False)
+    ke = h.kinetic_energy.values
+    assert ke[-1] > 400.0
+    assert np.abs(h.energy_total.values).max() < 1e-9 * ke[-1]
