@@ -119,6 +119,13 @@ class Interface(Plugin):
     @hookimpl
     def sph_configure(self, scene, state):
         self._disp = scene.dispersed
+        names = [f.name for f, d in zip(scene.fluids, self._disp, strict=True) if d]
+        if len(names) > 1:
+            # one set of numbers for them all: two drops of different radii read one
+            # pressure jump between theirs, and a deformation of the pair's outline
+            log.warning("interface: the dispersed fluids %s are measured as one phase "
+                        "(one area, centroid, deformation and pressure jump for them all)",
+                        ", ".join(repr(n) for n in names))
         self._lo, self._period = dg.scene_period(scene)
         self._mu = max(f.mu for f in scene.fluids)
         self._gamma = 0.0 if self.gamma is None else self.gamma

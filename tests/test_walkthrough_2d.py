@@ -186,3 +186,15 @@ def test_a_free_fall_through_a_periodic_box_keeps_its_energy_budget_closed(schem
     ke = h.kinetic_energy.values
     assert ke[-1] > 400.0
     assert np.abs(h.energy_total.values).max() < 1e-9 * ke[-1]
+
+
+def test_interface_says_when_it_measures_two_dispersed_fluids_as_one(caplog):
+    """Two drops of different fluids: one set of numbers for both, said once at build."""
+    sc = Scene(domain=Box(1.0, 1.0), dx=1 / 20,
+               fluids=[Fluid("b", rho=1000.0, mu=0.1),
+                       Fluid("d1", rho=1000.0, mu=0.1, region=Circle((0.3, 0.5), 0.15)),
+                       Fluid("d2", rho=1000.0, mu=0.1, region=Circle((0.7, 0.5), 0.1))],
+               physics=["viscosity", Interface()], boundaries=[Walls()])
+    with caplog.at_level("WARNING", logger="sphframe"):
+        Simulation(sc, threads=1)
+    assert "the dispersed fluids 'd1', 'd2' are measured as one phase" in caplog.text
