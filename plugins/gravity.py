@@ -3,9 +3,10 @@
 Energy budget: the diagnostic ``gravitational_energy`` is ``-sum_i m_i g . x_i`` (J m-1
 in 2D, J in 3D, ``m_i = rho_i V_i``), zero at the origin. Along a periodic axis a position
 is no potential (it wraps at the seam, and a flow driven through the axis gains energy
-without end): there the term is minus the work the force has done, ``W = sum_i m_i g_p . (v_i^n +
-v_i^{n+1}) / 2 dt`` over the periodic components ``g_p``: the step's mean velocity, the
-one whose product with the force's kick ``g dt`` is the kinetic energy it adds. It is
+without end): there the term is minus the work the force has done, ``W = sum_i m_i g_p .
+(v_i^n + v_i^{n+1}) / 2 dt`` over the periodic components ``g_p``: the step's mean
+velocity, the one whose product with the force's kick ``g dt`` is the kinetic energy it
+adds. It is
 accumulated per particle at the end of every step in the saved field ``gravity_work``
 (declared only for such a scene, with ``gravity_last_v``, the velocities at the end of
 the last step), so that a restart continues it and the budget ``energy_total`` stays

@@ -329,7 +329,8 @@ class Runner:
         path = os.path.abspath(os.fspath(out))
         # after a restart from this file, or a run of this simulation that ended in it at
         # the current step (a notebook's second leg): the records go on, none is wiped
-        append = path in (self.resumed_from, self._continues.get(st.step))
+        append = path == self.resumed_from or (path == self._continues.get(st.step)
+                                                and _ends_at(path, st))
         try:
             writer = HistoryWriter(out, sim, mode="a" if append else "w")
         except BaseException:
@@ -403,6 +404,19 @@ class Runner:
         if tmp is not None:
             os.unlink(tmp)
         return ds
+
+
+def _ends_at(path, st) -> bool:
+    """Whether the history ``path`` ends with the record of ``st``'s step and time (and
+    was not rewritten by another simulation since this one's run ended in it)."""
+    from .history import HistoryError, open_history
+
+    try:
+        with open_history(path) as ds:
+            return (ds.sizes.get("time", 0) > 0 and int(ds.step.values[-1]) == st.step
+                    and float(ds.time.values[-1]) == st.t)
+    except (HistoryError, OSError, ValueError, KeyError):
+        return False
 
 
 def _solve_suggestion(scene, st) -> str:

@@ -129,6 +129,9 @@ def test_a_second_run_of_a_simulation_into_its_own_history_appends(tmp_path):
     other = Simulation(_pushed(_Push()), threads=1)
     h2 = other.run(t_end=0.05, output_every=0.05, out=out, progress=False)
     np.testing.assert_allclose(h2.time.values, [0.0, 0.05], atol=1e-12)
+    # the file is the other simulation's now: the first one's next leg starts it afresh
+    h3 = sim.run(t_end=0.25, output_every=0.05, out=out, progress=False)
+    np.testing.assert_allclose(h3.time.values, [0.2, 0.25], atol=1e-12)
 
 
 def _box(**kw):
