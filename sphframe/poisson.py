@@ -159,7 +159,7 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
 
 
 @nb.njit(parallel=True, cache=True)
-def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, out):
+def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
     """Velocity divergence for the PPE source with the Neumann condition in flux form.
 
     Boundary particles carry their prescribed (wall) velocity and enter with weight 2:
@@ -168,15 +168,6 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, out
     a hydrostatic pressure is an exact discrete solution (the factor 2 is the ratio of the
     Laplacian's pair factor to the gradient's, the same in any dimension). ``rz``: the z
     separations in 3D (:data:`sphframe.pairs.NO_Z` in 2D).
-
-    ``slip_normal`` (n, dim): the inward normal of a free-slip (Slip) wall particle's side,
-    zero for every other particle (:func:`slip_normals`). Such a pair takes the normal part
-    of the velocity difference alone: a free-slip wall bounds the normal flux only, and
-    the tangential part, which a laterally symmetric stencil sums to zero, leaves a
-    spurious divergence wherever the fluid slides past the wall lattice off its columns (a
-    uniform flow along a free-slip channel, 24 x 24 particles at 0.1 m/s in water, had a
-    pressure of -0.19 Pa next to the wall and +0.09 Pa in the middle). Other wall pairs
-    keep the whole difference, with the same arithmetic as before.
     """
     n = offsets.shape[0] - 1
     three = rz.ndim == 1
@@ -187,39 +178,14 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, out
         uz = u[i, 2] if three else 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            dux = u[jj, 0] - ux
-            duy = u[jj, 1] - uy
-            duz = (u[jj, 2] - uz) if three else 0.0
-            if jj >= n_fluid:
-                nx = slip_normal[jj, 0]
-                ny = slip_normal[jj, 1]
-                nz = slip_normal[jj, 2] if three else 0.0
-                if nx != 0.0 or ny != 0.0 or nz != 0.0:
-                    un = dux * nx + duy * ny + duz * nz
-                    dux = un * nx
-                    duy = un * ny
-                    duz = un * nz
-            du = dux * rx[k] + duy * ry[k]
+            du = (u[jj, 0] - ux) * rx[k] + (u[jj, 1] - uy) * ry[k]
             if three:
-                du += duz * rz[k]
+                du += (u[jj, 2] - uz) * rz[k]
             c = vol[jj] * f[k] * du
             if jj >= n_fluid:
                 c *= 2.0
             s += c
         out[i] = s
-
-
-def slip_normals(state) -> np.ndarray:
-    """``(n, dim)``: each free-slip (Slip) wall particle's inward normal for the velocity,
-    zero rows elsewhere (the ``slip_normal`` of :func:`flux_divergence`)."""
-    from .boundary import SLIP
-
-    out = np.zeros((state.n, state.dim))
-    bc = state.boundary("v")
-    if bc is not None:
-        sel = bc.kind == SLIP
-        out[sel] = bc.normal[sel]
-    return out
 
 
 class SolveFailed(RuntimeError):

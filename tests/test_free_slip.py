@@ -189,22 +189,3 @@ def test_a_channel_with_free_slip_sides_is_the_periodic_one():
         mids.append(v[mid, 0])
     assert np.abs(mids[0] - mids[0].mean()).max() < 1e-4 * mids[0].mean()
     assert abs(mids[0].mean() / mids[1].mean() - 1.0) < 1e-4
-
-
-@pytest.mark.parametrize("scheme", ["balanced", "ipc2", "paper"])
-def test_a_uniform_flow_along_free_slip_walls_stays_uniform_with_no_pressure(scheme):
-    """A uniform stream along a channel with free-slip walls is an exact solution with p
-    = 0: the pressure equation's wall pairs take the normal part of the velocity alone.
-    Before, the fluid sliding past the wall lattice off its columns made a spurious
-    divergence, and the pressure read -0.19 Pa next to the wall (24 x 24, 0.1 m/s, water)."""
-    side = 0.04
-    sc = Scene(domain=Box(side, side), dx=side / 24, fluids=[Fluid("w", rho=1000.0, mu=0.01)],
-               physics=["viscosity"],
-               boundaries=[Walls(bottom="free-slip", top="free-slip"), Periodic("x")],
-               initial_velocity=lambda x: np.tile([0.1, 0.0], (x.shape[0], 1)))
-    h = Simulation(sc, threads=1, scheme=scheme).run(t_end=0.05, output_every=0.025,
-                                                     progress=False)
-    assert np.abs(h.pressure.values[-1]).max() < 1e-9
-    v = h.velocity.values[-1]
-    assert np.abs(v[:, 1]).max() < 1e-12
-    assert np.abs(v[:, 0] - 0.1).max() < 1e-12

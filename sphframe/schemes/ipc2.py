@@ -254,8 +254,7 @@ class IPC2Scheme(BalancedScheme):
         # it is a projection of the given field, not a time step)
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf,
-                        self.slip_normals(), self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
         op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
                     sign=-1.0)
