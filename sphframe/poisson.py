@@ -159,7 +159,7 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
 
 
 @nb.njit(parallel=True, cache=True)
-def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
+def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, u_old, out):
     """Velocity divergence for the PPE source with the Neumann condition in flux form.
 
     Boundary particles carry their prescribed (wall) velocity and enter with weight 2:
@@ -168,6 +168,22 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
     a hydrostatic pressure is an exact discrete solution (the factor 2 is the ratio of the
     Laplacian's pair factor to the gradient's, the same in any dimension). ``rz``: the z
     separations in 3D (:data:`sphframe.pairs.NO_Z` in 2D).
+
+    The wall pair's difference ``u_wall - u*_i`` stands for ``rho^-1 dt grad p``: its
+    normal part is the Neumann condition, its tangential part the pressure gradient
+    along the wall, which the one-sided Laplacian needs where the missing support is
+    lopsided along the wall (at corners; on a lattice row off the wall particles'
+    columns). Taking it as ``u_wall - u*`` assumes the fluid ends the step with the wall's
+    tangential velocity: right at a no-slip wall, wrong where fluid slides along a
+    free-slip one (a uniform stream of 0.1 m/s along a free-slip channel of water, 24 x 24
+    particles, carried -0.19 Pa next to the wall and +0.09 Pa in the middle). For a
+    free-slip (Slip) wall particle, ``slip_normal`` (n, dim) holds its side's inward
+    normal (zero rows elsewhere, :func:`slip_normals`) and the tangential part is taken
+    as ``u_old_i - u*_i``, the fluid particle's own change over the step (``u_old``: the
+    fluid velocities at the step's start): the fluid keeps its tangential velocity
+    there, as it does at rest and in a steady stream. At rest both forms are the same, so
+    a hydrostatic tank stays exact with free-slip sides (corners included). Other wall
+    pairs keep ``u_wall - u*_i`` with the same arithmetic as before.
     """
     n = offsets.shape[0] - 1
     three = rz.ndim == 1
@@ -178,14 +194,43 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, out):
         uz = u[i, 2] if three else 0.0
         for k in range(offsets[i], offsets[i + 1]):
             jj = j[k]
-            du = (u[jj, 0] - ux) * rx[k] + (u[jj, 1] - uy) * ry[k]
+            dux = u[jj, 0] - ux
+            duy = u[jj, 1] - uy
+            duz = (u[jj, 2] - uz) if three else 0.0
+            if jj >= n_fluid:
+                nx = slip_normal[jj, 0]
+                ny = slip_normal[jj, 1]
+                nz = slip_normal[jj, 2] if three else 0.0
+                if nx != 0.0 or ny != 0.0 or nz != 0.0:
+                    dn = dux * nx + duy * ny + duz * nz
+                    tx = u_old[i, 0] - ux
+                    ty = u_old[i, 1] - uy
+                    tz = (u_old[i, 2] - uz) if three else 0.0
+                    tn = tx * nx + ty * ny + tz * nz
+                    dux = dn * nx + (tx - tn * nx)
+                    duy = dn * ny + (ty - tn * ny)
+                    duz = dn * nz + (tz - tn * nz)
+            du = dux * rx[k] + duy * ry[k]
             if three:
-                du += (u[jj, 2] - uz) * rz[k]
+                du += duz * rz[k]
             c = vol[jj] * f[k] * du
             if jj >= n_fluid:
                 c *= 2.0
             s += c
         out[i] = s
+
+
+def slip_normals(state) -> np.ndarray:
+    """``(n, dim)``: each free-slip (Slip) wall particle's inward normal for the velocity,
+    zero rows elsewhere (the ``slip_normal`` of :func:`flux_divergence`)."""
+    from .boundary import SLIP
+
+    out = np.zeros((state.n, state.dim))
+    bc = state.boundary("v")
+    if bc is not None:
+        sel = bc.kind == SLIP
+        out[sel] = bc.normal[sel]
+    return out
 
 
 class SolveFailed(RuntimeError):

@@ -189,3 +189,41 @@ def test_a_channel_with_free_slip_sides_is_the_periodic_one():
         mids.append(v[mid, 0])
     assert np.abs(mids[0] - mids[0].mean()).max() < 1e-4 * mids[0].mean()
     assert abs(mids[0].mean() / mids[1].mean() - 1.0) < 1e-4
+
+
+@pytest.mark.parametrize("scheme", ["balanced", "ipc2", "paper"])
+def test_a_uniform_flow_along_free_slip_walls_stays_uniform_with_no_pressure(scheme):
+    """A uniform stream along a channel with free-slip walls is an exact solution with p
+    = 0: a free-slip wall pair of the pressure equation takes the fluid's own tangential
+    change over the step, not its difference to the wall's velocity. Before, the fluid
+    sliding past the wall lattice off its columns made a spurious divergence, and the
+    pressure read -0.19 Pa next to the wall (24 x 24, 0.1 m/s, water)."""
+    side = 0.04
+    sc = Scene(domain=Box(side, side), dx=side / 24, fluids=[Fluid("w", rho=1000.0, mu=0.01)],
+               physics=["viscosity"],
+               boundaries=[Walls(bottom="free-slip", top="free-slip"), Periodic("x")],
+               initial_velocity=lambda x: np.tile([0.1, 0.0], (x.shape[0], 1)))
+    h = Simulation(sc, threads=1, scheme=scheme).run(t_end=0.05, output_every=0.025,
+                                                     progress=False)
+    assert np.abs(h.pressure.values[-1]).max() < 1e-9
+    v = h.velocity.values[-1]
+    assert np.abs(v[:, 1]).max() < 1e-12
+    assert np.abs(v[:, 0] - 0.1).max() < 1e-12
+
+
+@pytest.mark.parametrize("scheme", ["balanced", "ipc2"])
+@pytest.mark.parametrize("floor", ["no-slip", "free-slip"])
+def test_a_tank_at_rest_with_free_slip_sides_stays_at_rest(scheme, floor):
+    """Hydrostatic equilibrium with free-slip sides (Hysing's walls, and free-slip all
+    round) is exact to round-off, corners included: at rest the free-slip pairs of the
+    pressure equation are the no-slip ones. (Taking the normal part of a free-slip pair
+    alone, tried first, made such a tank flow at 6e-3 to 9e-3 m/s near its corners.)"""
+    from sphframe.plugins import Gravity
+
+    sc = Scene(domain=Box(1.0, 2.0), dx=1 / 16, fluids=[Fluid("w", rho=1000.0, mu=10.0)],
+               physics=["viscosity", Gravity()],
+               boundaries=[Walls(left="free-slip", right="free-slip", bottom=floor, top=floor)],
+               pressure_reference="top", dt_max=0.01)
+    h = Simulation(sc, threads=1, scheme=scheme).run(t_end=0.3, output_every=0.3,
+                                                     progress=False)
+    assert np.abs(h.velocity.values[-1]).max() < 1e-8

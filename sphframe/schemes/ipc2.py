@@ -254,7 +254,8 @@ class IPC2Scheme(BalancedScheme):
         # it is a projection of the given field, not a time step)
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf,
+                        self.slip_normals(), st.v[:nf], self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
         op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
                     sign=-1.0)
@@ -265,6 +266,7 @@ class IPC2Scheme(BalancedScheme):
         st.x[:nf] += 0.5 * dt * v0
         m.space.wrap(st.x[:nf])
         nb1 = m.geometry()
+        self._vold[:] = v0                      # the half step's start
         st.v[:nf] = v0 + 0.5 * dt * a0
         self._project(nb1, 0.5 * dt, sw)
         st["total_acceleration"][:nf] = a0 + self._ap + self._acc_bal

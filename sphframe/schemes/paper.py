@@ -121,7 +121,8 @@ class PaperScheme(Scheme):
         # 2d / ((d + tr a_i) rho*_i) is -V_i (1/rho*_i) (eq. 9 Laplacian)_i (eq. 9's
         # 4d / (d + tr a) over the pair form's 2; 4 / (2 + tr a) in 2D: pairs.row_factor)
         ones, pair = self._pairs(nb)
-        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, v, nf, self._div)
+        flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, v, nf,
+                        self.slip_normals(), self._vold, self._div)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=ones)
         row = self._row
         np.multiply(st.dim + st.quantity("moment_trace"), self._rho_star, out=row)
