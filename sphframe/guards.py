@@ -79,6 +79,12 @@ def check_state(sim) -> None:
 
     def fail(check, message, idx=None, cause=None, suggestion=None):
         c, s = likely_cause(st.dt_reason, st.dt_hint, stretched(sc, st.dt_reason))
+        rho = [f.rho for f in sc.fluids]
+        if getattr(sim, "scheme_name", None) == "paper" and max(rho) > 1.01 * min(rho):
+            # eq. 18-23 as printed have no treatment of a density jump (README: the paper
+            # scheme fails at a density ratio); a smaller step does not cure that
+            s = (f"the paper scheme does not hold a density ratio ({max(rho) / min(rho):.3g} "
+                 f"here): run scheme='balanced' (--scheme balanced); otherwise {s}")
         kw = {}
         if idx is not None:
             kw = {"particle": int(st.ids[idx]), "position": tuple(float(a) for a in x[idx]),
@@ -90,6 +96,27 @@ def check_state(sim) -> None:
     if bad.any():
         fail("non-finite values", f"{int(bad.sum())} particle(s) with NaN/inf velocity, "
              f"position or pressure", int(np.argmax(bad)))
+    for name, spec in st.specs.items():
+        # the other fields the history keeps (a plugin's transported scalar, a scheme's
+        # state): a NaN there is written as surely as one in the velocity
+        if not spec.saved or name in ("x", "v", "p") or not np.issubdtype(
+                np.dtype(spec.dtype), np.floating):
+            continue
+        vals = st.arrays[name][:nf].reshape(nf, -1)
+        bad = ~np.isfinite(vals).all(axis=1)
+        if bad.any():
+            owner = spec.owner or "core"
+            scale = stretched(sc, st.dt_reason)
+            fixed = (f"dt_fixed = {sc.dt_fixed:g} s overrides every stability limit; "
+                     if sc.dt_fixed is not None else "")
+            fail("non-finite values", f"{int(bad.sum())} particle(s) with NaN/inf in the "
+                 f"field '{name}' of '{owner}'", int(np.argmax(bad)),
+                 cause=f"the field '{name}' of '{owner}' diverged (time step limited by "
+                       f"{st.dt_reason})",
+                 suggestion=(f"{fixed}" + (f"lower dt_scale ({scale:g}) to 1 or less; "
+                                           if scale > 1.0 else "")
+                             + f"check '{owner}''s time-step limit (sph_dt_limit) and "
+                               f"its inputs"))
     lo, hi = sc.domain.lo, sc.domain.hi
     tol = 0.5 * st.dx
     for k in range(st.dim):

@@ -201,3 +201,59 @@ def test_interface_says_when_it_measures_two_dispersed_fluids_as_one(caplog):
     with caplog.at_level("WARNING", logger="sphframe"):
         Simulation(sc, threads=1)
     assert "the dispersed fluids 'd1', 'd2' are measured as one phase" in caplog.text
+
+
+class _Blowup:
+    """A saved per-particle field that overflows to inf, then NaN, at step 3."""
+
+    name = "blowup"
+
+    @hookimpl
+    def sph_declare_fields(self, scene):
+        from sphframe import FieldSpec
+
+        return [FieldSpec("blow", (), units="1", saved=True, owner="blowup")]
+
+    @hookimpl
+    def sph_after_step(self, state):
+        nf = state.n_fluid
+        if state.step >= 3:
+            state["blow"][: nf // 2] = np.inf
+            state["blow"][nf // 2:nf] = np.nan
+
+
+def test_a_plugin_field_that_goes_non_finite_stops_the_run_naming_it(tmp_path):
+    """The guards look at every saved floating field, not only x, v and p: a plugin's
+    scalar that overflows stops the run at that step with the field and its owner named,
+    and the history keeps the good steps. (Before: a walkthrough's scalar went to 1e283 and
+    NaN in a run marked finished.)"""
+    from sphframe.guards import SimulationDiverged
+
+    out = tmp_path / "b.nc"
+    sim = Simulation(_box(physics=["viscosity", _Blowup()], boundaries=[Periodic("x", "y")],
+                          initial_velocity=lambda x: np.tile([0.1, 0.0], (x.shape[0], 1))),
+                     threads=1)
+    with pytest.raises(SimulationDiverged, match="NaN/inf in the field 'blow' of 'blowup'"):
+        sim.run(t_end=1.0, output_every=sim.state.dt or 0.01, out=str(out), progress=False)
+    h = open_history(str(out))
+    assert np.isfinite(h["blow"].values).all()
+    assert h.attrs["run_status"] != "finished"
+
+
+def test_the_paper_scheme_stopped_by_a_density_ratio_says_to_use_balanced(tmp_path):
+    """The paper scheme fails at a density ratio; its stop said to lower cfl, which fails
+    again. It now names the ratio and the scheme to use."""
+    from sphframe.guards import SimulationDiverged
+    from sphframe.plugins import Gravity, SurfaceTension
+
+    r = 0.01
+    sc = Scene(domain=Box(4 * r, 4 * r), dx=4 * r / 24,
+               fluids=[Fluid("bulk", rho=1000.0, mu=0.1),
+                       Fluid("drop", rho=1.0, mu=0.01, region=Circle((2 * r, 2 * r), r))],
+               physics=["viscosity", SurfaceTension(0.01), Gravity((0, -9.81))],
+               boundaries=[Walls()], pressure_reference="top")
+    with pytest.raises(SimulationDiverged,
+                       match=r"paper scheme does not hold a density ratio \(1e\+03 here\): "
+                             r"run scheme='balanced'"):
+        Simulation(sc, threads=1, scheme="paper").run(
+            t_end=0.01, output_every=0.001, out=str(tmp_path / "p.nc"), progress=False)
