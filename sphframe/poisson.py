@@ -23,7 +23,7 @@ import numba as nb
 import numpy as np
 import scipy.sparse as sp
 
-from .boundary import DIRICHLET, NEUMANN
+from .boundary import DIRICHLET, NEUMANN, SLIP
 from .pairs import HARMONIC, NONE, NONE_2D, NONE_KIND, pair_mean, wall_distances
 
 
@@ -159,7 +159,7 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
 
 
 @nb.njit(parallel=True, cache=True)
-def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, u_old, out):
+def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, kind, normal, u_old, out):
     """Velocity divergence for the PPE source with the Neumann condition in flux form.
 
     Boundary particles carry their prescribed (wall) velocity and enter with weight 2:
@@ -177,13 +177,14 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, u_o
     tangential velocity: right at a no-slip wall, wrong where fluid slides along a
     free-slip one (a uniform stream of 0.1 m/s along a free-slip channel of water, 24 x 24
     particles, carried -0.19 Pa next to the wall and +0.09 Pa in the middle). For a
-    free-slip (Slip) wall particle, ``slip_normal`` (n, dim) holds its side's inward
-    normal (zero rows elsewhere, :func:`slip_normals`) and the tangential part is taken
-    as ``u_old_i - u*_i``, the fluid particle's own change over the step (``u_old``: the
-    fluid velocities at the step's start): the fluid keeps its tangential velocity
-    there, as it does at rest and in a steady stream. At rest both forms are the same, so
-    a hydrostatic tank stays exact with free-slip sides (corners included). Other wall
-    pairs keep ``u_wall - u*_i`` with the same arithmetic as before.
+    free-slip wall particle (``kind == SLIP`` in the velocity's condition, ``normal`` its
+    side's inward normal: the :class:`~sphframe.boundary.BoundaryCondition` arrays, empty
+    without one) the tangential part is taken as ``u_old_i - u*_i``, the fluid particle's
+    own change over the step (``u_old``: the fluid velocities at the step's start): the
+    fluid keeps its tangential velocity there, as it does at rest and in a steady
+    stream. At rest both forms are the same, so a hydrostatic tank stays exact with
+    free-slip sides (corners included). Other wall pairs keep ``u_wall - u*_i`` with the
+    same arithmetic as before.
     """
     n = offsets.shape[0] - 1
     three = rz.ndim == 1
@@ -197,19 +198,18 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, u_o
             dux = u[jj, 0] - ux
             duy = u[jj, 1] - uy
             duz = (u[jj, 2] - uz) if three else 0.0
-            if jj >= n_fluid:
-                nx = slip_normal[jj, 0]
-                ny = slip_normal[jj, 1]
-                nz = slip_normal[jj, 2] if three else 0.0
-                if nx != 0.0 or ny != 0.0 or nz != 0.0:
-                    dn = dux * nx + duy * ny + duz * nz
-                    tx = u_old[i, 0] - ux
-                    ty = u_old[i, 1] - uy
-                    tz = (u_old[i, 2] - uz) if three else 0.0
-                    tn = tx * nx + ty * ny + tz * nz
-                    dux = dn * nx + (tx - tn * nx)
-                    duy = dn * ny + (ty - tn * ny)
-                    duz = dn * nz + (tz - tn * nz)
+            if jj >= n_fluid and jj < kind.shape[0] and kind[jj] == SLIP:
+                nx = normal[jj, 0]
+                ny = normal[jj, 1]
+                nz = normal[jj, 2] if three else 0.0
+                dn = dux * nx + duy * ny + duz * nz
+                tx = u_old[i, 0] - ux
+                ty = u_old[i, 1] - uy
+                tz = (u_old[i, 2] - uz) if three else 0.0
+                tn = tx * nx + ty * ny + tz * nz
+                dux = dn * nx + (tx - tn * nx)
+                duy = dn * ny + (ty - tn * ny)
+                duz = dn * nz + (tz - tn * nz)
             du = dux * rx[k] + duy * ry[k]
             if three:
                 du += duz * rz[k]
@@ -218,19 +218,6 @@ def flux_divergence(offsets, j, rx, ry, rz, f, vol, u, n_fluid, slip_normal, u_o
                 c *= 2.0
             s += c
         out[i] = s
-
-
-def slip_normals(state) -> np.ndarray:
-    """``(n, dim)``: each free-slip (Slip) wall particle's inward normal for the velocity,
-    zero rows elsewhere (the ``slip_normal`` of :func:`flux_divergence`)."""
-    from .boundary import SLIP
-
-    out = np.zeros((state.n, state.dim))
-    bc = state.boundary("v")
-    if bc is not None:
-        sel = bc.kind == SLIP
-        out[sel] = bc.normal[sel]
-    return out
 
 
 class SolveFailed(RuntimeError):

@@ -168,7 +168,7 @@ class BalancedScheme(Scheme):
         st = self.state
         nf = st.n_fluid
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf,
-                        self.slip_normals(), self._vold, self._div)
+                        *self.velocity_walls(), self._vold, self._div)
         inv_rho = self.inverse_density_pairs(nb)
         # into the scheme's buffers: the matrix lives until the next step's assembly
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho, work=self._asm_work)

@@ -84,16 +84,11 @@ class Scheme:
         self._pot_src = np.zeros(nf)
         self._pot_acc = np.zeros((nf, dim))
 
-    def slip_normals(self) -> np.ndarray:
-        """The free-slip wall normals of the velocity's condition for the pressure
-        equation's divergence (:func:`sphframe.poisson.slip_normals`), built once: the
-        wall particles and their conditions do not change during a run."""
-        sn = getattr(self, "_slip_normals", None)
-        if sn is None or sn.shape != (self.state.n, self.state.dim):
-            from ..poisson import slip_normals
-
-            sn = self._slip_normals = slip_normals(self.state)
-        return sn
+    def velocity_walls(self):
+        """``(kind, normal)`` of the velocity's wall condition for the pressure equation's
+        divergence (:func:`sphframe.poisson.flux_divergence`); empty without walls."""
+        kind, _, normal, _ = op._bc_arrays(self.state.boundary("v"))
+        return kind, normal
 
     def prime(self) -> None:
         m = self.model

@@ -255,7 +255,7 @@ class IPC2Scheme(BalancedScheme):
         inv_rho = self.inverse_density_pairs(nb)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=inv_rho)
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, st.v, nf,
-                        self.slip_normals(), st.v[:nf], self._div)
+                        *self.velocity_walls(), st.v[:nf], self._div)
         q = self.ppe.solve(a, -st.vol[:nf] * self._div, pin=0)
         op.gradient(st, nb, q, self._ap, weights=self.acceleration_pairs(nb, inv_rho),
                     sign=-1.0)

@@ -122,7 +122,7 @@ class PaperScheme(Scheme):
         # 4d / (d + tr a) over the pair form's 2; 4 / (2 + tr a) in 2D: pairs.row_factor)
         ones, pair = self._pairs(nb)
         flux_divergence(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, nb.f, st.vol, v, nf,
-                        self.slip_normals(), self._vold, self._div)
+                        *self.velocity_walls(), self._vold, self._div)
         a, _ = assemble(nb, st.vol, None, nf, pin=0, pair_coef=ones)
         row = self._row
         np.multiply(st.dim + st.quantity("moment_trace"), self._rho_star, out=row)
