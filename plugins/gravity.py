@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from sphframe.geometry import SIDE_AXIS
+from sphframe import diagnostics as dg
 from sphframe.hookspecs import hookimpl
 from sphframe.plugin import Plugin, extensive_unit
 from sphframe.scene import check_number
@@ -68,8 +68,8 @@ class Gravity(Plugin):
 
     def _periodic_part(self, scene):
         """The components of ``g`` along the scene's periodic axes (the rest zero)."""
-        axes = {SIDE_AXIS[s][0] for s, kind in scene.side_kinds.items() if kind == "periodic"}
-        return np.array([c if k in axes else 0.0 for k, c in enumerate(self.g)])
+        _, period = dg.scene_period(scene)
+        return np.where(period > 0.0, self.g, 0.0)
 
     @hookimpl
     def sph_declare_fields(self, scene):
