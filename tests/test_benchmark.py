@@ -222,3 +222,30 @@ def test_the_fourth_moment_of_a_square_is_its_analytic_value_and_of_a_circle_zer
         ds = xr.Dataset({"position": (("time", "particle", "spatial"), pos)},
                         coords={"phase": ("particle", phase)})
         assert abs(mod.mode4(ds)[0] - want) < 2e-3
+
+
+def test_projection_stability_finds_the_mode_the_cap_removes():
+    """The step's own linear map at frozen positions (benchmarks/projection_stability.py):
+    at density ratio 1000 and nx = 20 the uncapped projection has a mode that grows every
+    step (measured radius 1.0000843, 85 % of it on the first heavy layer around the
+    drop), the capped one none (0.9999995, the slowest viscous decay)."""
+    bench = _bench("projection_stability")
+    capped = bench.run(20, 1000.0, 10.0, 1e-7)
+    free = bench.run(20, 1000.0, None, 1e-7)
+    assert capped["spectral_radius"] <= 1.0 + 1e-6, capped
+    assert free["spectral_radius"] > 1.0 + 3e-5, free
+    assert free["mode_on_first_heavy_layer"] > 0.5, free
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--nx", "60"], "--nx = 60 is out of range [12, 48]"),
+    (["--cap", "1"], "--cap = 1.0 is out of range (1, inf)"),
+    (["--cap", "soft"], "--cap 'soft': a number > 1 or 'none'"),
+    (["--dt", "0"], "--dt = 0.0 is out of range (0, 0.1] s"),
+    (["--dt", "soon"], "--dt 'soon': a step in s or 'natural'"),
+    (["--case", "bogus"], "--case: unknown case 'bogus'")])
+def test_projection_stability_rejects_bad_options(args, needle):
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "projection_stability.py"),
+                          *args], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and needle in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr
