@@ -38,16 +38,22 @@ def test_throughput_json_lines_have_the_required_keys():
     assert r["particle_steps_per_s"] > 0 and 0 <= r["l1_error"] < 0.1
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--cfl", "2"], "--cfl = 2.0 is out of range (0, 1]"),
-    (["--steps", "0"], "--steps = 0"),
-    (["--t-end", "0"], "--t-end = 0.0 is out of range"),
-    (["--case", "bogus"], "unknown case 'bogus'"),
-    (["--nx", "3"], "nx = 3 is out of range"),
-    (["--threads", "0"], "--threads = 0"),
-    (["--dt-scale", "5"], "--dt-scale = 5.0 is out of range")])
-def test_throughput_rejects_bad_options_before_running(args, needle):
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "throughput.py"), *args],
+@pytest.mark.parametrize("script, args, needle", [
+    ("throughput", ["--cfl", "2"], "--cfl = 2.0 is out of range (0, 1]"),
+    ("throughput", ["--steps", "0"], "--steps = 0"),
+    ("throughput", ["--t-end", "0"], "--t-end = 0.0 is out of range"),
+    ("throughput", ["--case", "bogus"], "unknown case 'bogus'"),
+    ("throughput", ["--nx", "3"], "nx = 3 is out of range"),
+    ("throughput", ["--threads", "0"], "--threads = 0"),
+    ("throughput", ["--dt-scale", "5"], "--dt-scale = 5.0 is out of range"),
+    ("projection_stability", ["--nx", "60"], "--nx = 60 is out of range [12, 48]"),
+    ("projection_stability", ["--cap", "1"], "--cap = 1.0 is out of range (1, inf)"),
+    ("projection_stability", ["--cap", "soft"], "--cap 'soft': a number > 1 or 'none'"),
+    ("projection_stability", ["--dt", "0"], "--dt = 0.0 is out of range (0, 0.1] s"),
+    ("projection_stability", ["--dt", "soon"], "--dt 'soon': a step in s or 'natural'"),
+    ("projection_stability", ["--case", "bogus"], "--case: unknown case 'bogus'")])
+def test_benchmarks_reject_bad_options_before_running(script, args, needle):
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), *args],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and needle in out.stderr, out.stderr
     assert "Traceback" not in out.stderr
@@ -236,16 +242,3 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     assert free["spectral_radius"] > 1.0 + 3e-5, free
     assert free["mode_on_first_heavy_layer"] > 0.5, free
 
-
-@pytest.mark.parametrize("args, needle", [
-    (["--nx", "60"], "--nx = 60 is out of range [12, 48]"),
-    (["--cap", "1"], "--cap = 1.0 is out of range (1, inf)"),
-    (["--cap", "soft"], "--cap 'soft': a number > 1 or 'none'"),
-    (["--dt", "0"], "--dt = 0.0 is out of range (0, 0.1] s"),
-    (["--dt", "soon"], "--dt 'soon': a step in s or 'natural'"),
-    (["--case", "bogus"], "--case: unknown case 'bogus'")])
-def test_projection_stability_rejects_bad_options(args, needle):
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "projection_stability.py"),
-                          *args], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and needle in out.stderr, out.stderr
-    assert "Traceback" not in out.stderr
