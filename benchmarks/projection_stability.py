@@ -4,21 +4,26 @@ spectral radius of the step's own linear map.
 By default a drop ``--ratio`` times lighter than its surroundings (``laplace_scene``, no
 surface tension), at rest. With the particles held in place, no shifting, no volume relaxation
 and a fixed step, one step of the default ``balanced`` scheme is a linear map of the
-velocities, ``v^{n+1} = S v^n`` (the viscous predictor and the projection). The script
-builds ``S`` column by column (one step from each unit velocity, the positions put back
-after it) and prints its eigenvalues of largest modulus. A radius above 1 is a mode
-that grows every step whatever the step's size: this is the instability the corrector
-cap (``Scene.corrector_cap_ratio``) prevents. A heavy drop at rest with a random 1e-3 m/s
-start gains speed for 1500 steps without the cap, and the radius says the same in one
-step from each unit velocity. The viscous part of a step is about ``nu dt / dx^2``: at
-the default ``--dt`` 2.5e-6 on the heavy side at nx = 20, well below the growth the cap
-removes (8e-5), so there ``S`` is nearly the projection alone.
+velocities near rest, ``v^{n+1} = S v^n`` (the viscous predictor and the projection).
+The script builds ``S`` column by column: one step from a small velocity on one
+component of one particle, less the step from rest, divided by that velocity. The probe
+moves its particle by 1e-7 dx within the step, because the projection runs at the
+positions ``x + dt v`` and a larger probe would move the geometry with it. The positions
+and every field are put back after each column. The script prints the eigenvalues of
+largest modulus. A radius above 1 is a mode that grows every step at that step size:
+the instability the corrector cap (``Scene.corrector_cap_ratio``) prevents. A light drop
+at rest with a random 1e-3 m/s start gains speed for 1500 steps without the cap; the
+radius shows the same in one step per unknown. The viscous part of a step is about
+``nu dt / dx^2``. At the default ``--dt`` and nx = 20 that is 2.5e-6 on the heavy side,
+well below the growth the cap removes (8e-5), and 2.5e-3 inside the light drop (nu =
+0.1 m2/s there): the heavy side's map is nearly the projection alone.
 
 ``--case NAME`` maps a validation case's own scene instead (e.g. ``hysing2``, the bubble
-at rest at t = 0 with its gravity and surface tension; each column is the step from a
-unit velocity less the step from rest, which removes the forces that do not depend on
-the velocity), and ``--dt natural`` takes the scene's own first step: whether a mode
-grows at the step the run would take, viscous damping included.
+at rest at t = 0). Gravity and surface tension do not depend on the velocity: at frozen
+positions they add a constant to the step and leave ``S`` alone, so ``S`` is built
+without them. ``--dt natural`` takes the scene's own first step at rest:
+whether a mode grows at the step size the run starts with, the viscous part included
+(surface tension then sets only the step's size).
 
 For each radius above 1 the script also says where the growing mode lives: its share on
 the first heavy layer (heavy particles within 1.5 dx of a light one) and its radial
@@ -27,9 +32,13 @@ share (the part along the line from the centre of the light phase).
     python benchmarks/projection_stability.py --nx 20 30 --cap 10 none
     python benchmarks/projection_stability.py --case hysing2 --nx 20 --dt natural
 
-One JSON line per (nx, cap) with ``--json``, a table otherwise. The cost is one step per
-velocity component and a dense eigensolve: nx = 20 (800 unknowns) takes a few seconds,
-nx = 40 (6400) about a minute.
+One JSON line per (nx, cap) with ``--json``, a table otherwise; each says the largest
+relative residual a column's pressure solve was accepted at (``max_ppe_residual``) and
+how far one column moves when its probe is ten times larger (``linearity``). The
+capped radii sit within about 1e-6 of 1, which is the level of that solver noise. The
+cost is one step per unknown and a dense eigensolve: the light drop at nx = 20 (800
+unknowns) takes a few seconds, at nx = 40 (3200) about a minute; more than
+:data:`MAX_UNKNOWNS` is refused.
 """
 
 from __future__ import annotations
@@ -42,17 +51,21 @@ import time
 
 import numpy as np
 
+#: the largest map the dense eigensolve is given (unknowns: fluid particles x dim)
+MAX_UNKNOWNS = 13000
+
 
 def parse(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--nx", type=int, nargs="+", default=[20],
-                    help="particles across the 4r box (12-48; default 20)")
+                    help="resolution: the light drop's particles across its 4r box "
+                         "(12-48), or the case's nx (default 20)")
     ap.add_argument("--case", default="light-drop",
                     help="'light-drop' (default: a drop --ratio times lighter, no surface "
                          "tension) or a case of 'sphframe list' (its own scene at --nx)")
-    ap.add_argument("--ratio", type=float, default=1000.0,
+    ap.add_argument("--ratio", type=float, default=None,
                     help="light-drop's density ratio bulk / drop (1-1e4; default 1000)")
-    ap.add_argument("--gamma", type=float, default=0.0,
+    ap.add_argument("--gamma", type=float, default=None,
                     help="light-drop's surface tension, N/m (0-1; default 0; 0.01 is the "
                          "Laplace case's: a drop held at its capillary step)")
     ap.add_argument("--cap", nargs="+", default=["10", "none"],
@@ -63,14 +76,22 @@ def parse(argv=None):
                          "first step (default 1e-7: nearly the projection alone)")
     ap.add_argument("--json", action="store_true", help="one JSON object per line")
     a = ap.parse_args(argv)
-    for nx in a.nx:
-        if not 12 <= nx <= 48:
-            ap.error(f"--nx = {nx} is out of range [12, 48] (a dense eigensolve of "
-                     f"2 nx^2 unknowns)")
-    if not (0.0 <= a.gamma <= 1.0):
-        ap.error(f"--gamma = {a.gamma} is out of range [0, 1] N/m")
-    if not (1.0 <= a.ratio <= 1e4):
-        ap.error(f"--ratio = {a.ratio} is out of range [1, 1e4]")
+    if a.case == "light-drop":
+        for nx in a.nx:
+            if not 12 <= nx <= 48:
+                ap.error(f"--nx = {nx} is out of range [12, 48] (a dense eigensolve of "
+                         f"2 nx^2 unknowns)")
+        a.ratio = 1000.0 if a.ratio is None else a.ratio
+        a.gamma = 0.0 if a.gamma is None else a.gamma
+        if not (0.0 <= a.gamma <= 1.0):
+            ap.error(f"--gamma = {a.gamma} is out of range [0, 1] N/m")
+        if not (1.0 <= a.ratio <= 1e4):
+            ap.error(f"--ratio = {a.ratio} is out of range [1, 1e4]")
+    else:
+        for name in ("ratio", "gamma"):
+            if getattr(a, name) is not None:
+                ap.error(f"--{name} is light-drop's; --case {a.case} uses its own scene")
+        a.ratio, a.gamma = 1.0, 0.0
     if a.dt == "natural":
         a.dt = None
     else:
@@ -86,6 +107,11 @@ def parse(argv=None):
         if a.case not in cases.names():
             ap.error(f"--case: unknown case {a.case!r}; 'light-drop' or one of "
                      f"{', '.join(cases.names())}")
+        for nx in a.nx:
+            try:
+                cases.get(a.case).check_nx(nx)
+            except ValueError as exc:
+                ap.error(f"--nx: {exc}")
     caps = []
     for c in a.cap:
         if c.lower() == "none":
@@ -102,9 +128,17 @@ def parse(argv=None):
     return a
 
 
-def make_scene(case, nx, ratio, gamma=0.0):
+#: the forces that do not depend on the velocity: they add to a frozen step a part that
+#: does not depend on it either, so the map is built without them (their pressures, a
+#: thousand times the probe's, would otherwise put the solver's tolerance into every
+#: column); the natural step is taken with them
+AFFINE = ("Gravity", "SurfaceTension", "gravity", "surface_tension")
+
+
+def make_scene(case, nx, ratio, gamma=0.0, affine=True):
     """The scene whose step is mapped: the light drop (surface tension ``gamma``), or a
-    case's own scene at ``nx``; shifting and volume relaxation off in either."""
+    case's own scene at ``nx``; shifting and volume relaxation off in either; with
+    ``affine=False`` without the forces of :data:`AFFINE`."""
     if case == "light-drop":
         from sphframe.cases.laplace import laplace_scene
 
@@ -116,6 +150,9 @@ def make_scene(case, nx, ratio, gamma=0.0):
         sc.shifting = False
     sc.volume_relaxation_time = None
     sc.volume_relaxation = 0.0
+    if not affine:
+        sc.physics = [p for p in sc.physics
+                      if (p if isinstance(p, str) else type(p).__name__) not in AFFINE]
     return sc
 
 
@@ -131,14 +168,17 @@ def natural_step(case, nx, ratio, cap, gamma=0.0):
 
 
 def step_operator(case, nx, ratio, cap, dt, gamma=0.0):
-    """``(S, sim, x0, loosened)``: the one-step map of the fluid velocities at frozen
-    positions (each column the step from a unit velocity less the step from rest, so
-    that forces that do not depend on the velocity, gravity or surface tension, drop
-    out), and how many of its columns were solved at 1e-6 instead of 1e-9."""
+    """The one-step map of the fluid velocities near rest at frozen positions, as a dict:
+    ``S``, ``sim``, ``x0`` (the positions), ``loosened`` (columns whose pressure solve
+    stalled at rtol 1e-9 and were taken at 1e-6), ``max_ppe_residual`` (the largest
+    relative residual a column's solve was accepted at) and ``linearity`` (the relative
+    change of the first column when its probe is ten times larger). Each column is the
+    step from a small velocity less the step from rest, over that velocity, in the scene
+    without the forces of :data:`AFFINE`."""
     from sphframe.guards import SimulationDiverged
     from sphframe.integrator import Simulation
 
-    sc = make_scene(case, nx, ratio, gamma)
+    sc = make_scene(case, nx, ratio, gamma, affine=False)
     sc.corrector_cap_ratio = cap
     sc.dt_fixed = dt
     # the map must be the step's, not the solver's: solve far below the modes' growth
@@ -146,44 +186,61 @@ def step_operator(case, nx, ratio, cap, dt, gamma=0.0):
     sim = Simulation(sc, threads=1)
     st = sim.state
     nf, dim = st.n_fluid, st.dim
+    n = nf * dim
+    if n > MAX_UNKNOWNS:
+        raise ValueError(f"--nx {nx} with --case {case}: {n} unknowns, more than the "
+                         f"{MAX_UNKNOWNS} a dense eigensolve takes here; choose a smaller "
+                         f"--nx")
     x0 = st.x.copy()
-    s = np.zeros((nf * dim, nf * dim))
+    # every field as built, put back before each column (plugins' fields included: a
+    # warm start must not carry from one column to the next)
+    saved = {k: a.copy() for k, a in st.arrays.items()}
     ppe = sim.scheme.ppe
     rtol = ppe.rtol
-    loosened = 0
-    rest = None
-    for c in range(-1, nf * dim):
+    # the probe moves its particle by 1e-7 dx within the step
+    amp = 1e-7 * st.dx / dt
+    stats = {"loosened": 0, "max_ppe_residual": 0.0}
+
+    def column(c, size):
         for attempt in range(2):
-            st.x[:] = x0
+            for k, a in saved.items():
+                st.arrays[k][:] = a
             sim.model.fresh = False
-            st.v[:] = 0.0
-            st.p[:] = 0.0
             # every column the same first step: no re-sort of the particles, the same time
             st.t = 0.0
             st.step = 0
             if c >= 0:
-                st.v[c // dim, c % dim] = 1.0
+                st.v[c // dim, c % dim] += size
             try:
                 sim.step()
                 break
             except SimulationDiverged:
-                # a unit velocity on one light particle can stall CG near 1e-6 (seen at
-                # nx = 30): that column is taken at 1e-6 instead, and counted
+                # a probe on one light particle can stall CG near 1e-6 (seen at nx = 30):
+                # that column is taken at 1e-6 instead, and counted
                 if attempt:
                     raise
                 ppe.rtol = 1e-6
-                loosened += 1
+                stats["loosened"] += 1
         ppe.rtol = rtol
-        if c < 0:
-            rest = st.v[:nf].ravel().copy()
-        else:
-            s[:, c] = st.v[:nf].ravel() - rest
-    st.x[:] = x0
-    return s, sim, x0, loosened
+        stats["max_ppe_residual"] = max(stats["max_ppe_residual"],
+                                        float(ppe.stats["last_residual"]))
+        return st.v[:nf].ravel().copy()
+
+    rest = column(-1, 0.0)
+    s = np.zeros((n, n))
+    for c in range(n):
+        s[:, c] = (column(c, amp) - rest) / amp
+    big = (column(0, 10.0 * amp) - rest) / (10.0 * amp)
+    lin = float(np.linalg.norm(big - s[:, 0]) / max(np.linalg.norm(s[:, 0]), 1e-300))
+    for k, a in saved.items():
+        st.arrays[k][:] = a
+    return {"S": s, "sim": sim, "x0": x0, "linearity": lin, **stats}
 
 
 def where(mode, sim, x0):
-    """The growing mode's share on the first heavy layer and its radial share."""
+    """The growing mode's share (of its sum of |u|^2 over the particles, not of kinetic
+    energy) on the first heavy layer, and its radial share about the centre of the light
+    phase; ``(None, None)`` with a single density."""
     st = sim.state
     nf, dim = st.n_fluid, st.dim
     x = x0[:nf]
@@ -192,6 +249,8 @@ def where(mode, sim, x0):
     rho = st.rho[:nf]
     heavy = rho > rho.min()
     light = ~heavy
+    if not heavy.any():
+        return None, None
     d = np.sqrt(((x[heavy, None, :] - x[None, light, :]) ** 2).sum(-1)).min(1)
     first = np.zeros(nf, bool)
     first[np.flatnonzero(heavy)[d < 1.5 * st.dx]] = True
@@ -207,7 +266,8 @@ def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):
     t0 = time.perf_counter()
     if dt is None:
         dt = natural_step(case, nx, ratio, cap, gamma)
-    s, sim, x0, loosened = step_operator(case, nx, ratio, cap, dt, gamma)
+    m = step_operator(case, nx, ratio, cap, dt, gamma)
+    s, sim, x0 = m["S"], m["sim"], m["x0"]
     ev, vec = np.linalg.eig(s)
     order = np.argsort(-np.abs(ev))
     top = ev[order[:4]]
@@ -220,7 +280,8 @@ def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):
            "growth_per_step": radius - 1.0,
            "top_eigenvalues": [[float(z.real), float(z.imag)] for z in top],
            "steps_to_e_fold": (1.0 / math.log(radius)) if radius > 1.0 else None,
-           "columns_at_1e-6": loosened}
+           "columns_at_1e-6": m["loosened"], "max_ppe_residual": m["max_ppe_residual"],
+           "linearity": m["linearity"]}
     if radius > 1.0:
         first, radial = where(vec[:, order[0]], sim, x0)
         row["mode_on_first_heavy_layer"] = first
@@ -230,17 +291,28 @@ def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):
 
 
 def main(argv=None):
+    from sphframe.guards import SimulationDiverged
+
     a = parse(argv)
     rows = []
     for nx in a.nx:
         for cap in a.cap:
-            row = run(nx, a.ratio, cap, a.dt, a.case, a.gamma)
+            try:
+                row = run(nx, a.ratio, cap, a.dt, a.case, a.gamma)
+            except ValueError as exc:
+                print(f"projection_stability: error: {exc}", file=sys.stderr)
+                return 2
+            except SimulationDiverged as exc:
+                print(f"projection_stability: error: the step at --dt {a.dt} did not hold "
+                      f"({exc}); choose a smaller --dt", file=sys.stderr)
+                return 2
             rows.append(row)
             if a.json:
                 print(json.dumps(row), flush=True)
     if not a.json:
         print(f"{'case':>12} {'nx':>4} {'dt':>9} {'cap':>6} {'radius':>12} "
-              f"{'growth/step':>12} {'first layer':>12} {'radial':>8} {'wall s':>7}")
+              f"{'growth/step':>12} {'first layer':>12} {'radial':>8} {'ppe res':>8} "
+              f"{'wall s':>7}")
         for r in rows:
             cap = "none" if r["corrector_cap_ratio"] is None else f"{r['corrector_cap_ratio']:g}"
             fl = r.get("mode_on_first_heavy_layer")
@@ -249,7 +321,7 @@ def main(argv=None):
             rd = "" if rd is None else f"{rd:.2f}"
             print(f"{r['case']:>12} {r['nx']:4d} {r['dt']:9.3g} {cap:>6} "
                   f"{r['spectral_radius']:12.8f} {r['growth_per_step']:12.2e} {fl:>12} "
-                  f"{rd:>8} {r['wall_s']:7.1f}")
+                  f"{rd:>8} {r['max_ppe_residual']:8.1e} {r['wall_s']:7.1f}")
     return 0
 
 

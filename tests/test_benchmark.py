@@ -233,12 +233,16 @@ def test_the_fourth_moment_of_a_square_is_its_analytic_value_and_of_a_circle_zer
 def test_projection_stability_finds_the_mode_the_cap_removes():
     """The step's own linear map at frozen positions (benchmarks/projection_stability.py):
     at density ratio 1000 and nx = 20 the uncapped projection has a mode that grows every
-    step (measured radius 1.0000843, 85 % of it on the first heavy layer around the
-    drop), the capped one none (0.9999995, the slowest viscous decay)."""
+    step (measured radius 1.0000832, 85 % of it on the first heavy layer around the
+    drop), the capped one none (0.9999996, the slowest viscous decay). The map is
+    linear at its probe: ten times the probe moves a column by 6e-7 (a probe of 1 m/s,
+    which moves the geometry within the step, read 1.0000843 and 1.00062 for 0.99996 at
+    the held drop's own step)."""
     bench = _bench("projection_stability")
     capped = bench.run(20, 1000.0, 10.0, 1e-7)
     free = bench.run(20, 1000.0, None, 1e-7)
     assert capped["spectral_radius"] <= 1.0 + 1e-6, capped
     assert free["spectral_radius"] > 1.0 + 3e-5, free
     assert free["mode_on_first_heavy_layer"] > 0.5, free
+    assert capped["linearity"] < 1e-5 and free["linearity"] < 1e-5, (capped, free)
 

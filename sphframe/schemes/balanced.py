@@ -225,11 +225,11 @@ class BalancedScheme(Scheme):
         light particles still see the path average, the heavy ones respond less than the
         pressure equation assumes and the leftover divergence goes over the next steps;
         the perturbation then decays. A cap of 2/rho_i is not enough (still grows).
-        ``benchmarks/projection_stability.py`` measures it in one step from each unit
-        velocity: uncapped, the step's linear map at frozen positions has a mode on the
-        first heavy layer (radial, 85-90 % of its energy there) that grows by 8e-5 to
-        4.5e-4 a step whatever the step (nx 20-40); capped, none does. The cap at
-        ``C / rho_i`` with C 1.25 already grows at nx 30.
+        ``benchmarks/projection_stability.py`` measures it with one step per unknown:
+        uncapped, the step's linear map at frozen positions and dt = 1e-7 s has a mode
+        that grows by 8e-5 to 4.5e-4 a step (nx 20-40), 85-90 % of it on the first heavy
+        layer and mostly radial; capped, none does. With the cap at ``C / rho_i`` (a
+        scratch patch, not kept) C = 1.25 already grows at nx 30.
 
         With gravity as a body force the cap cost the exactness of layered hydrostatics
         (two layers of ratio 2 capped: 0.085 m/s spurious speed), hence it applies only
