@@ -1,5 +1,6 @@
-"""Whether the pressure projection adds energy at a density ratio, in seconds: the
-spectral radius of the step's own linear map.
+"""Whether the step has a mode that grows every step at a density ratio, in seconds: the
+spectral radius of the step's own linear map (a radius says what repeats over many
+steps, not what one step does to the kinetic energy).
 
 By default a drop ``--ratio`` times lighter than its surroundings (``laplace_scene``, no
 surface tension), at rest. With the particles held in place, no shifting, no volume relaxation
@@ -37,7 +38,7 @@ relative residual a column's pressure solve was accepted at (``max_ppe_residual`
 how far one column moves when its probe is ten times larger (``linearity``). The
 capped radii sit within about 1e-6 of 1, which is the level of that solver noise. The
 cost is one step per unknown and a dense eigensolve: the light drop at nx = 20 (800
-unknowns) takes a few seconds, at nx = 40 (3200) about a minute; more than
+unknowns) takes a few seconds, at nx = 40 (3200) about 90 s; more than
 :data:`MAX_UNKNOWNS` is refused.
 """
 
