@@ -163,7 +163,7 @@ def natural_step(case, nx, ratio, cap, gamma=0.0):
 
     sc = make_scene(case, nx, ratio, gamma)
     sc.corrector_cap_ratio = cap
-    sim = Simulation(sc, threads=1)
+    sim = Simulation(sc, threads=1, scheme="balanced")
     sim.step()
     return float(sim.state.dt)
 
@@ -184,7 +184,8 @@ def step_operator(case, nx, ratio, cap, dt, gamma=0.0):
     sc.dt_fixed = dt
     # the map must be the step's, not the solver's: solve far below the modes' growth
     sc.meta["ppe_rtol"] = 1e-9
-    sim = Simulation(sc, threads=1)
+    # the map of balanced's step (another scheme carries state from step to step)
+    sim = Simulation(sc, threads=1, scheme="balanced")
     st = sim.state
     nf, dim = st.n_fluid, st.dim
     n = nf * dim
@@ -252,9 +253,21 @@ def where(mode, sim, x0):
     light = ~heavy
     if not heavy.any():
         return None, None
-    d = np.sqrt(((x[heavy, None, :] - x[None, light, :]) ** 2).sum(-1)).min(1)
+    # heavy particles with a light neighbour closer than 1.5 dx, from the model's own
+    # neighbour lists at the held positions
+    st.x[:] = x0
+    sim.model.fresh = False
+    nb = sim.model.current_geometry()
+    npair = nb.n_pairs
+    rows = np.repeat(np.arange(nf), np.diff(nb.offsets[: nf + 1]))
+    jj = nb.j[:npair]
+    r2 = nb.rx[:npair] ** 2 + nb.ry[:npair] ** 2
+    if dim == 3:
+        r2 = r2 + nb.rz[:npair] ** 2
+    near = (jj < nf) & (r2 < (1.5 * st.dx) ** 2)
+    near &= heavy[rows] & light[np.minimum(jj, nf - 1)]
     first = np.zeros(nf, bool)
-    first[np.flatnonzero(heavy)[d < 1.5 * st.dx]] = True
+    first[rows[near]] = True
     ctr = x[light].mean(0)
     er = x - ctr
     er /= np.maximum(np.sqrt((er ** 2).sum(1)), 1e-300)[:, None]
