@@ -52,11 +52,14 @@ def test_throughput_json_lines_have_the_required_keys():
     ("projection_stability", ["--dt", "0"], "--dt = 0.0 is out of range (0, 0.1] s"),
     ("projection_stability", ["--dt", "soon"], "--dt 'soon': a step in s or 'natural'"),
     ("projection_stability", ["--case", "bogus"], "--case: unknown case 'bogus'")])
-def test_benchmarks_reject_bad_options_before_running(script, args, needle):
-    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{script}.py"), *args],
-                         capture_output=True, text=True, timeout=120)
-    assert out.returncode == 2 and needle in out.stderr, out.stderr
-    assert "Traceback" not in out.stderr
+def test_benchmarks_reject_bad_options_before_running(script, args, needle, capsys):
+    # in this process (each script's own main), not a fresh interpreter per option: the
+    # exit status and the message are the same, and an exception other than the usage
+    # error would fail the test as a traceback does on the command line
+    with pytest.raises(SystemExit) as exc:
+        _bench(script).main(args)
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and needle in err, err
 
 
 def test_time_to_accuracy_prints_one_json_line_per_scheme():
