@@ -261,6 +261,32 @@ def test_refresh_and_permute_keep_the_solution(make_cloud):
     np.testing.assert_allclose(p2, p[perm], atol=1e-8 * np.abs(p).max())
 
 
+def test_the_v_cycle_holds_one_copy_of_its_operators(make_cloud):
+    # after a setup and after a refresh the V-cycle's finest operator is the sparsified
+    # matrix of the solve that built it, and pyamg's own copies are gone (only the
+    # flattened arrays the V-cycle reads stay); a level that is not stored is refused
+    from sphframe.poisson import sparsified
+
+    c = make_cloud(20, jitter=0.1, seed=5, periodic=True)
+    a, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n, pin=0)
+    rhs = -c.vol * lap_wave(c.x)
+    s = AMGSolver(rtol=1e-10)
+    s.solve(a, rhs, pin=0)
+    assert abs(s.level_matrix(0) - sparsified(a, s.drop)).max() == 0.0
+    assert all(lv.A is None for lv in s.ml.levels)
+    a2 = (a * 1.5).tocsr()
+    s._refresh(a2)
+    assert abs(s.level_matrix(0) - sparsified(a2, s.drop)).max() == 0.0
+    assert all(lv.A is None for lv in s.ml.levels)
+    p = s.solve(a2, rhs, pin=0)
+    assert s.stats["last_residual"] <= 1e-10 and np.all(np.isfinite(p))
+    nlev = s.m[0]
+    with pytest.raises(ValueError, match=rf"k must be in \[0, {nlev - 2}\]"):
+        s.level_matrix(nlev - 1)
+    with pytest.raises(ValueError, match="no AMG hierarchy yet"):
+        AMGSolver().level_matrix(0)
+
+
 def test_hierarchy_decisions_do_not_depend_on_the_clock(make_cloud, monkeypatch):
     # the refresh and re-setup decisions count iterations, so a solver on a slow or loaded
     # machine takes the same decisions and returns the same bits (with decisions timed

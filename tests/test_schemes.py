@@ -181,7 +181,7 @@ def test_paper_pressure_matrix_is_not_symmetric_and_its_solve_converges():
     assert ppe.stats["last_residual"] <= 1e-8
     # the same step with the rows' own coefficients: rows scale with 1/rho_i* and
     # 8/(2 + tr a_i), so the matrix differs from its transpose
-    a = ppe.ml.levels[0].A.tocsr()
+    a = ppe.level_matrix(0)
     assert abs(a - a.T).max() > 1e-6 * abs(a).max()
 
 
