@@ -213,11 +213,15 @@ def _scan(xc, order, s, s1, xi, yi, zi, ex, sy, sz, three, r2max, nbr, base, cap
 
 
 @nb.njit(parallel=True, cache=True)
-def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max, cap,
-                nbr, count, zmark, sub, chunk_start):
-    """Indices within ``sqrt(r2max)`` of each query particle, ``cap`` slots per row;
-    ``count`` holds each row's true length, and a row of ``cap`` or more has overflowed
-    (its last slot is scratch), so the caller regrows and repeats the search.
+def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2max,
+                region, nbr, count, zmark, sub, chunk_start):
+    """Indices within ``sqrt(r2max)`` of each query particle, written row after row into
+    ``nbr``: the rows of chunk ``c`` fill ``nbr[region[c]:region[c + 1]]`` from its start,
+    so a chunk's candidates end up contiguous, in row order, with no slack between rows.
+    ``count`` holds each row's true length. A chunk whose rows hold ``region[c + 1] -
+    region[c]`` or more has overflowed (its last slot is scratch, and its rows past the
+    region all write there); the counts go on, so the caller knows the sizes it needs,
+    regrows and repeats the search.
 
     The cells are scanned in a fixed order (layers, rows of cells, then particles in cell
     order; one layer in 2D); a neighbour cell reached across a periodic side carries the
@@ -246,6 +250,8 @@ def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2
     px = period[0]
     for c in nb.prange(chunk_start.shape[0] - 1):
         buf = np.empty(64)
+        o = region[c]
+        lim = region[c + 1]
         for i in range(chunk_start[c], chunk_start[c + 1]):
             xi = x[i, 0]
             yi = x[i, 1]
@@ -253,7 +259,12 @@ def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2
             cx = min(max(int(math.floor((xi - lo[0]) * inv[0])), 0), ncx - 1)
             cy = min(max(int(math.floor((yi - lo[1]) * inv[1])), 0), ncy - 1)
             cz = min(max(int(math.floor((zi - lo[2]) * inv[2])), 0), ncz - 1) if three else 0
-            base = i * cap
+            if lim - o >= 1:
+                base = o
+                cap = lim - o
+            else:                                   # overflowed: the last slot is scratch
+                base = lim - 1
+                cap = 1
             n = 0
             for dz in range(z0, z1):
                 nz, sz, ok = _neighbour_cell(cz + dz, ncz, per_z, period[2] if three else 0.0)
@@ -298,15 +309,7 @@ def _candidates(x, xc, n_query, start, order, lo, inv, ncx, ncy, ncz, period, r2
                                       yi, zi, 0.0, sy, sz, three, r2max, nbr, base, cap, i,
                                       n, buf)
             count[i] = n
-
-
-@nb.njit(parallel=True, cache=True)
-def _compact_candidates(count, cap, nbr, offsets, out):
-    for i in nb.prange(count.shape[0]):
-        o = offsets[i]
-        b = i * cap
-        for k in range(count[i]):
-            out[o + k] = nbr[b + k]
+            o += n
 
 
 @nb.njit(cache=True, inline="always")
@@ -550,7 +553,10 @@ class Neighbours:
         self._rel_cell = np.empty(0, dtype=np.int64)
         #: updates whose displacement check fired and that the relative trigger spared
         self.n_spared = 0
-        self._bufsize = 0
+        #: the candidate buffer (:func:`_candidates` writes into it, ``cand_j`` is a view)
+        #: and the room each row chunk gets in it at the next search
+        self._nbr = np.empty(0, dtype=np.uint32)
+        self._cand_est = None
         #: row chunks of the pair refresh (None: one per numba thread)
         self.chunks = None
         self.n_builds = 0
@@ -581,14 +587,21 @@ class Neighbours:
         self._xref = None
 
     def _ensure(self, n_query: int) -> None:
-        need = n_query * self.cap
-        if need > self._bufsize:
-            self._nbr = np.empty(need, dtype=np.uint32)
-            self._bufsize = need
         if getattr(self, "count", None) is None or self.count.shape[0] != n_query:
             self.count = np.empty(n_query, dtype=np.int64)
             self.cand_offsets = np.empty(n_query + 1, dtype=np.int64)
             self.offsets = np.empty(n_query + 1, dtype=np.int64)
+
+    def _regions(self, chunk_start: np.ndarray) -> np.ndarray:
+        """Where each chunk's candidates go (:func:`_candidates`): room for the chunk's
+        expected count, :attr:`cap` slots per row until a search has counted them (then
+        a quarter more than that search found, and 64 slots)."""
+        est = self._cand_est
+        if est is None or est.shape[0] != chunk_start.shape[0] - 1:
+            est = np.diff(chunk_start) * self.cap + 1
+        region = np.zeros(est.shape[0] + 1, dtype=np.int64)
+        np.cumsum(est, out=region[1:])
+        return region
 
     def _search(self, x: np.ndarray, n_query: int) -> None:
         ncells = self.ncells
@@ -600,25 +613,41 @@ class Neighbours:
             self._xc = np.empty((self.dim, x.shape[0]))
         xc = self._xc
         _sorted_coords(x, order, xc)
+        self._ensure(n_query)
+        chunk_start = self._row_chunks(n_query)
         while True:
-            self._ensure(n_query)
+            region = self._regions(chunk_start)
+            if self._nbr.shape[0] < region[-1]:
+                self._nbr = None                # the old candidates are not needed now
+                self._nbr = np.empty(int(region[-1]), dtype=np.uint32)
             r2max = (self._support + self.skin_now) ** 2
             _candidates(x, xc, n_query, start, order, self.space.lo, self.inv, self.ncx,
-                        self.ncy, self.ncz, self.space.period, r2max, self.cap, self._nbr,
-                        self.count, self._zmark, self.sub, self._row_chunks(n_query))
-            mx = int(self.count.max()) if n_query else 0
-            if mx < self.cap:
+                        self.ncy, self.ncz, self.space.period, r2max, region, self._nbr,
+                        self.count, self._zmark, self.sub, chunk_start)
+            self.cand_offsets[0] = 0
+            np.cumsum(self.count, out=self.cand_offsets[1:])
+            totals = np.diff(self.cand_offsets[chunk_start])
+            # a quarter more than this search found, for the next one
+            self._cand_est = (totals * 1.25).astype(np.int64) + 64
+            if np.all(totals < np.diff(region)):
                 break
-            # overflow is reported by the count, never silently truncated: grow and redo
-            self.cap = int(mx * 1.25) + 4
+            # overflow is reported by the counts, never silently truncated: grow and redo
+            mx = int(self.count.max())
+            self.cap = max(self.cap, int(mx * 1.25) + 4)
             self.n_regrows += 1
-        self.cand_offsets[0] = 0
-        np.cumsum(self.count, out=self.cand_offsets[1:])
+        # close the gaps between the chunks' regions (none with one chunk)
+        for c in range(1, chunk_start.shape[0] - 1):
+            src, dst, cnt = int(region[c]), int(self.cand_offsets[chunk_start[c]]), int(totals[c])
+            if src != dst:
+                self._nbr[dst:dst + cnt] = self._nbr[src:src + cnt]   # numpy handles overlap
         m = int(self.cand_offsets[-1])
-        if getattr(self, "cand_j", None) is None or self._cand_j.shape[0] < m:
-            self._cand_j = np.empty(int(m * 1.2) + 16, dtype=np.uint32)
-        self.cand_j = self._cand_j[:m]
-        _compact_candidates(self.count, self.cap, self._nbr, self.cand_offsets, self.cand_j)
+        if self._nbr.shape[0] > 1.2 * int(self._cand_est.sum()) + 1024:
+            # more room than the next search needs (the first search's estimate per row,
+            # or fewer candidates than before): keep a buffer of the size it needs
+            keep = np.empty(int(self._cand_est.sum()), dtype=np.uint32)
+            keep[:m] = self._nbr[:m]
+            self._nbr = keep
+        self.cand_j = self._nbr[:m]
         if self._pair_size < m:
             size = int(m * 1.2) + 16
             self._j = np.empty(size, dtype=np.uint32)
@@ -640,6 +669,7 @@ class Neighbours:
         nchunks = max(1, min(self.chunks or nb.get_num_threads(), nq // 256))
         if self._chunk_key != (nq, nchunks):
             self._chunk_key = (nq, nchunks)
+            self._cand_est = None           # the rows' room is counted again
             self._chunk_start = np.linspace(0, nq, nchunks + 1).astype(np.int64)
             self._counts = np.empty(nchunks, dtype=np.int64)
         return self._chunk_start

@@ -110,19 +110,38 @@ def test_capacity_must_be_a_positive_integer(cap):
         Neighbours(space, H, cap=cap)
 
 
+@pytest.mark.parametrize("chunks", [1, 2])
 @pytest.mark.parametrize("slack", [-1, 0, 1])
-def test_capacity_at_the_longest_row(slack, brute_force, pairs_of):
-    # the search writes every scanned particle into a row's next slot, so a row filled to
-    # exactly its capacity must still be caught (its last slot is scratch) and the lists
-    # stay exact when the capacity is one below, equal to or one above the longest row
-    x = random_points(300, (1.0, 1.0), seed=11)
+def test_candidate_room_at_the_chunk_total(slack, chunks, brute_force, pairs_of):
+    # the search writes every scanned particle into its chunk's next slot, so a chunk
+    # whose candidates fill its room exactly must still be caught (its last slot is
+    # scratch), and the lists stay exact when the room is one below, equal to or one
+    # above what each chunk needs; with two chunks the second one's candidates move down
+    # to close the gap left by the first one's room
+    x = random_points(600, (1.0, 1.0), seed=11)
     space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.zeros(2))
-    longest = int(np.diff(Neighbours(space, H).build(x, 300).offsets).max())
-    nb = Neighbours(space, H, cap=longest + slack)
-    assert nb.cap == longest + slack        # no skin: the capacity is taken as given
-    nb.build(x, 300)
-    assert (nb.n_regrows >= 1) == (slack <= 0)
-    check_against_brute_force(nb, x, 300, H, (0.0, 0.0), brute_force, pairs_of)
+    nb = Neighbours(space, H)
+    nb.chunks = chunks
+    nb.build(x, 600)
+    rows = nb._row_chunks(600)
+    assert rows.shape[0] - 1 == chunks
+    totals = np.diff(nb.cand_offsets[rows])
+    nb._cand_est = totals + slack
+    regrows = nb.n_regrows
+    nb.build(x, 600)
+    assert (nb.n_regrows > regrows) == (slack <= 0)
+    check_against_brute_force(nb, x, 600, H, (0.0, 0.0), brute_force, pairs_of)
+
+
+def test_the_candidate_buffer_holds_what_the_search_found():
+    # the first search sizes each chunk's room from the per-row capacity, then keeps only
+    # a quarter more than it found: no buffer of rows x capacity stays behind
+    x = random_points(2000, (1.0, 1.0), seed=12)
+    space = Space(lo=np.zeros(2), hi=np.ones(2), period=np.ones(2))
+    nb = Neighbours(space, H, cap=200).build(x, 2000)
+    m = nb.cand_offsets[-1]
+    assert nb.cap * 2000 > 2 * m                # the first search's room was far larger
+    assert m < nb._nbr.shape[0] == nb._cand_est.sum() <= 1.25 * m + 64
 
 
 def test_rebuild_with_a_different_query_count(brute_force, pairs_of):
