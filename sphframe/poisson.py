@@ -39,12 +39,16 @@ def _row_counts(offsets, j, n_fluid, counts):
 
 
 @nb.njit(parallel=True, cache=True)
-def cap_heavy_pairs(offsets, j, rho, inv_rho_pair, ratio, out):
-    """``out = inv_rho_pair``, but at most ``1/rho_i`` where ``rho_i > ratio * rho_j``."""
+def cap_heavy_pairs(offsets, j, rho, inv_rho_pair, ratio, out, exempt):
+    """``out = inv_rho_pair``, but at most ``1/rho_i`` where ``rho_i > ratio * rho_j``,
+    except in the rows ``i`` with ``exempt[i]`` (``exempt`` empty: none)."""
     n = offsets.shape[0] - 1
+    some = exempt.shape[0] > 0
     for i in nb.prange(n):
         ri = rho[i]
         lim = 1.0 / ri
+        if some and exempt[i]:
+            lim = np.inf
         for k in range(offsets[i], offsets[i + 1]):
             c = inv_rho_pair[k]
             if ri > ratio * rho[j[k]] and c > lim:

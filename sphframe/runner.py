@@ -118,7 +118,8 @@ def _scene_differences(attrs, sim) -> list[str]:
 
 
 #: the scene settings behind scheme parameters, named when a restart refuses a mismatch
-SCHEME_SETTINGS = {"acceleration_cap_ratio": "Scene.corrector_cap_ratio"}
+SCHEME_SETTINGS = {"acceleration_cap_ratio": "Scene.corrector_cap_ratio",
+                   "cap_viscous_number": "Scene.corrector_cap_viscous_number"}
 
 
 def _plugin_differences(theirs, mine, sim, acting=None) -> list[str]:

@@ -167,10 +167,16 @@ class Scene:
         at that particle's own ``1/rho_i`` (``BalancedScheme.acceleration_pairs``). The
         cap keeps a light drop at density ratio 1000 held by surface tension at rest
         (uncapped its pressure jump climbs from 1.12 to 1.29 gamma / r within 0.01 s,
-        capped it stays at 1.05-1.07) and costs a bubble rising at that ratio 5-7 % of
-        its peak speed (Hysing's test case 2, the case ``hysing2``, at nx 20 / 40 / 80);
+        capped it stays at 1.05-1.07) and, applied in every step, costs a bubble rising
+        at that ratio 5-7 % of its peak speed (Hysing's test case 2, the case
+        ``hysing2``, at nx 20 / 40 / 80), which ``corrector_cap_viscous_number`` spares;
         None: never capped. The README's section "Density ratio 1000: the corrector cap"
         says when that is the better choice.
+    corrector_cap_viscous_number : float or None
+        The cap spares, step by step, the particles of a fluid whose viscous number
+        ``nu dt / dx^2`` reaches this (>= 0; default 0.01): its viscosity then damps the
+        mode the cap removes (``BalancedScheme.cap_exemptions`` has the measurements).
+        None: the cap applies whatever the viscosity.
     """
 
     domain: Box
@@ -193,6 +199,7 @@ class Scene:
     volume_relaxation_time: float | None = None
     scheme: str | None = None
     corrector_cap_ratio: float | None = 10.0
+    corrector_cap_viscous_number: float | None = 0.01
 
     def __post_init__(self):
         if not isinstance(self.domain, Box):
@@ -253,6 +260,9 @@ class Scene:
         self.corrector_cap_ratio = check_number("Scene", "corrector_cap_ratio",
                                                 self.corrector_cap_ratio, lo=1.0,
                                                 lo_open=True, allow_none=True)
+        self.corrector_cap_viscous_number = check_number(
+            "Scene", "corrector_cap_viscous_number", self.corrector_cap_viscous_number,
+            lo=0.0, allow_none=True)
         if self.scheme is not None:
             from .schemes import check_name
 

@@ -150,6 +150,38 @@ def test_the_corrector_cap_is_a_scene_choice():
               corrector_cap_ratio=1)
 
 
+def test_the_cap_spares_a_heavy_fluid_whose_viscosity_damps_the_mode():
+    """``Scene.corrector_cap_viscous_number``: in a step whose heavy-fluid viscous number
+    ``nu dt / dx^2`` reaches it, the heavy particles keep the path-averaged coefficient;
+    below it, and always with None, they are capped at their own ``1/rho``."""
+    from sphframe import cases
+
+    def coefficients(dt, threshold=0.01):
+        sc = cases.get("hysing2").scene(20)
+        sc.corrector_cap_viscous_number = threshold
+        sim = Simulation(sc, threads=1)
+        scheme, st, nb = sim._scheme, sim.state, sim.nbrs
+        st.dt = dt
+        full = scheme.inverse_density_pairs(nb).copy()
+        return full, scheme.acceleration_pairs(nb, full).copy(), sim
+
+    nu_heavy, dx = 10.0 / 1000.0, 1.0 / 20.0
+    at = lambda number: number * dx * dx / nu_heavy          # noqa: E731
+    full, capped, sim = coefficients(at(0.009))
+    assert np.any(capped < full)                  # below the threshold: capped pairs
+    st, nb = sim.state, sim.nbrs
+    rows = np.repeat(np.arange(st.n_fluid), np.diff(nb.offsets))
+    heavy = st.rho[rows] > 10.0 * st.rho[nb.j]
+    assert np.all(capped[heavy] <= 1.0 / st.rho[rows][heavy] * (1 + 1e-15))
+    full, spared, _ = coefficients(at(0.011))
+    assert np.array_equal(spared, full)           # at and above it: none
+    full, always, _ = coefficients(at(0.011), threshold=None)
+    assert np.array_equal(always, capped) and np.any(always < full)
+    with pytest.raises(ValueError, match=r"corrector_cap_viscous_number = -1.0 is out of range"):
+        Scene(domain=Box(1.0, 1.0), dx=0.1, fluids=[Fluid("w", rho=1000.0, mu=1e-3)],
+              corrector_cap_viscous_number=-1.0)
+
+
 def test_a_restart_names_a_changed_corrector_cap(tmp_path):
     """A history written uncapped does not continue under the default cap in silence: the
     refusal names the scene setting, not only the scheme's parameter."""

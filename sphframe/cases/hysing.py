@@ -125,13 +125,16 @@ class Hysing2(Hysing):
     Volume relaxation as in test case 1, tau = t_c / 20 of this case's capillary time
     sqrt(rho_bulk r^3 / gamma) = 2.82 s (0.14 s).
 
-    Default nx 40 (10 particles per radius, 40 s on one core). With the corrector's cap
-    (``Scene.corrector_cap_ratio``, default 10) the bubble rises slow: V_max1 0.2243 /
-    0.2352 / 0.2371 at nx 20 / 40 / 80 (-11 / -6.8 / -6.0 %), hardly moving between 40
-    and 80, so the case fails and a finer default would buy little; uncapped (case
-    parameter ``corrector_cap=false``) V_max1 reads 0.2423 / 0.2518 / 0.2492 and every
-    tolerance is met at nx 40 and 80. The README's "density ratio 1000" section has the
-    study.
+    Default nx 40 (10 particles per radius, 40-70 s on one core). With the corrector's
+    cap in every step (``Scene.corrector_cap_ratio`` 10 with
+    ``corrector_cap_viscous_number=None``) the bubble rises slow: V_max1 0.2243 / 0.2352 /
+    0.2371 at nx 20 / 40 / 80 (-11 / -6.8 / -6.0 %), hardly moving between 40 and 80;
+    uncapped (case parameter ``corrector_cap=false``) V_max1 reads 0.2423 / 0.2518 /
+    0.2492 and every tolerance is met at nx 40 and 80. By default the cap spares a heavy
+    fluid whose viscous number ``nu dt / dx^2`` reaches 0.01, and this bubble's steps are
+    viscosity-limited (0.034-0.035 on the heavy side): no particle is capped, and the
+    case reads the uncapped figures (nx 40: V_max1 0.2518, a pass). The README's "density
+    ratio 1000" section has the study.
     """
 
     name = "hysing2"
@@ -148,7 +151,8 @@ class Hysing2(Hysing):
 
     params = {**Hysing.params,
               "corrector_cap": Param(kind="bool", help="the corrector's cap above density "
-                                     "ratio 10 (Scene.corrector_cap_ratio; false: None)")}
+                                     "ratio 10, which spares viscous heavy fluids "
+                                     "(Scene.corrector_cap_ratio; false: None)")}
 
     def scene(self, nx, volume_relaxation=None, volume_relaxation_time=None,
               corrector_cap=True, **params):

@@ -79,6 +79,11 @@ class BalancedScheme(Scheme):
         rho = [f.rho for f in sc.fluids]
         #: whether any pair can be capped: fluids whose density ratio exceeds the cap's
         self._capping = max(rho) > self.acceleration_cap_ratio * min(rho)
+        #: a heavy particle whose fluid's viscous number ``nu dt / dx^2`` reaches this in a
+        #: step is not capped in it (``Scene.corrector_cap_viscous_number``; None: always
+        #: capped): its viscosity damps the mode the cap removes (:meth:`acceleration_pairs`)
+        self.cap_viscous_number = sc.corrector_cap_viscous_number
+        self._exempt = np.zeros(0, dtype=np.uint8)
         self._beta = float(sc.volume_relaxation)
         self._tau = sc.volume_relaxation_time
         self._rho_s = st.rho.copy()
@@ -109,7 +114,8 @@ class BalancedScheme(Scheme):
         return {"volume_relaxation_time": sc.volume_relaxation_time,
                 "volume_relaxation_per_step": sc.volume_relaxation,
                 "acceleration_cap_ratio": (None if math.isinf(self.acceleration_cap_ratio)
-                                           else self.acceleration_cap_ratio)}
+                                           else self.acceleration_cap_ratio),
+                "cap_viscous_number": self.cap_viscous_number}
 
     def diagnostics(self):
         out = super().diagnostics()
@@ -243,8 +249,39 @@ class BalancedScheme(Scheme):
         self._acc_buf = op.pair_buffer(self._acc_buf, nb)
         out = self._acc_buf[: nb.n_pairs]
         cap_heavy_pairs(nb.offsets, nb.j, self.state.rho, inv_rho,
-                        self.acceleration_cap_ratio, out)
+                        self.acceleration_cap_ratio, out, self.cap_exemptions())
         return out
+
+    def cap_exemptions(self):
+        """The fluid particles the cap spares in this step (a 0/1 array; empty: none): those
+        whose viscous number ``nu dt / dx^2`` (``nu = mu / rho``, ``dt`` the step's) is at
+        least :attr:`cap_viscous_number`.
+
+        The cap removes a mode of the projection that grows by up to about 1e-3 a step on
+        the first heavy layer (``benchmarks/projection_stability.py``). The heavy fluid's
+        viscosity damps that layer's motion within the step by about ``nu dt / dx^2``, so
+        where that is large enough the mode cannot grow and the path-averaged response,
+        which carries a bubble's buoyant rise at the right speed, can stay. Measured with
+        the step's map uncapped, at the scene's own first step (a light drop held by
+        surface tension, density ratio 1000, its viscosity ratio swept): at ``nu dt /
+        dx^2`` = 5.3e-4 the map grows at nx 30 and 40 (1.0012, 1.0011); from 1.24e-3 on
+        it is damped at nx 20, 30 and 40 (0.99979, 0.999995, 0.99995), and more so at
+        3.8e-3, 1.1e-2 and 3.5e-2 (0.99973, 0.99921, 0.99741 at nx 30). The default
+        threshold, 0.01, is eight times the lowest damped value; Hysing's test case 2
+        (viscosity-limited steps) sits at 0.035, the held drop at its default viscosities
+        at 5.3e-4, capped. Without the viscosity plugin nothing is spared."""
+        thr = self.cap_viscous_number
+        st = self.state
+        mu = st.arrays.get("mu")
+        if thr is None or mu is None or not st.dt > 0.0:
+            return self._exempt[:0]
+        nf = st.n_fluid
+        if self._exempt.shape[0] != nf:
+            self._exempt = np.zeros(nf, dtype=np.uint8)
+        dx = self.scene.dx
+        np.greater_equal(mu[:nf] / st.rho[:nf] * (st.dt / (dx * dx)), thr, out=self._exempt,
+                         casting="unsafe")
+        return self._exempt
 
     def relaxation_fraction(self, dt, dt_natural) -> float:
         """The fraction of the number-density error a step of ``dt`` removes:
