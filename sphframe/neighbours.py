@@ -479,7 +479,8 @@ class Neighbours:
     ``rx``, ``ry``, ``rz`` (3D; ``NO_Z``, an empty 2D array, in 2D), ``w``, ``f`` (one
     entry per pair within ``2h``); ``dim`` is the space's dimension. ``skin`` (m, >= 0)
     widens the candidate search so that :meth:`update` can skip it while particles move
-    less than ``skin / 2``. Buffers are kept between builds and grown only when needed.
+    less than ``skin / 2``. Buffers are kept between builds and grown only when needed;
+    the candidate buffer also shrinks to what the last search found, plus a quarter.
     ``adaptive``: choose the skin at every search, up to ``skin`` (see the module notes);
     ``skin_now`` is the one in use.
     """
