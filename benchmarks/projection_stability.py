@@ -33,6 +33,12 @@ share (the part along the line from the centre of the light phase).
     python benchmarks/projection_stability.py --nx 20 30 --cap 10 none
     python benchmarks/projection_stability.py --case hysing2 --nx 20 --dt natural
 
+``--cap`` maps the cap in every step (``Scene.corrector_cap_viscous_number`` None). The
+default scene spares a fluid whose viscous number ``nu dt / dx^2`` reaches that setting;
+each row gives the heaviest fluid's (``heavy_viscous_number``) and whether the default
+would spare it at the mapped step (``default_spares_heavy``), so the uncapped map is the
+one the default runs when that is true.
+
 One JSON line per (nx, cap) with ``--json``, a table otherwise; each says the largest
 relative residual a column's pressure solve was accepted at (``max_ppe_residual``) and
 how far one column moves when its probe is ten times larger (``linearity``). The
@@ -163,6 +169,7 @@ def natural_step(case, nx, ratio, cap, gamma=0.0):
 
     sc = make_scene(case, nx, ratio, gamma)
     sc.corrector_cap_ratio = cap
+    sc.corrector_cap_viscous_number = None          # the cap itself, in every step
     sim = Simulation(sc, threads=1, scheme="balanced")
     sim.step()
     return float(sim.state.dt)
@@ -181,6 +188,9 @@ def step_operator(case, nx, ratio, cap, dt, gamma=0.0):
 
     sc = make_scene(case, nx, ratio, gamma, affine=False)
     sc.corrector_cap_ratio = cap
+    # the cap itself in every step (the default spares a fluid whose viscous number
+    # reaches Scene.corrector_cap_viscous_number; the row says whether it would here)
+    sc.corrector_cap_viscous_number = None
     sc.dt_fixed = dt
     # the map must be the step's, not the solver's: solve far below the modes' growth
     sc.meta["ppe_rtol"] = 1e-9
@@ -275,6 +285,26 @@ def where(mode, sim, x0):
     return float(e[first].sum() / e.sum()), float(radial.sum() / e.sum())
 
 
+def heavy_viscous_number(sim, dt):
+    """``heavy_viscous_number``: the least ``nu dt / dx^2`` over the particles of the
+    heaviest fluid (None without viscosity), and ``default_spares_heavy``: whether the
+    default ``Scene.corrector_cap_viscous_number`` would spare them from the cap at this
+    step."""
+    from sphframe import Scene
+
+    st = sim.state
+    nf = st.n_fluid
+    mu = st.arrays.get("mu")
+    if mu is None:
+        return {"heavy_viscous_number": None, "default_spares_heavy": False}
+    rho = st.rho[:nf]
+    heavy = rho == rho.max()
+    number = float((mu[:nf][heavy] / rho[heavy]).min() * dt / sim.scene.dx ** 2)
+    default = Scene.__dataclass_fields__["corrector_cap_viscous_number"].default
+    return {"heavy_viscous_number": number,
+            "default_spares_heavy": default is not None and number >= default}
+
+
 def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):
     """One JSON row; ``dt`` None: the scene's own first step."""
     t0 = time.perf_counter()
@@ -295,7 +325,7 @@ def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):
            "top_eigenvalues": [[float(z.real), float(z.imag)] for z in top],
            "steps_to_e_fold": (1.0 / math.log(radius)) if radius > 1.0 else None,
            "columns_at_1e-6": m["loosened"], "max_ppe_residual": m["max_ppe_residual"],
-           "linearity": m["linearity"]}
+           "linearity": m["linearity"], **heavy_viscous_number(sim, dt)}
     if radius > 1.0:
         first, radial = where(vec[:, order[0]], sim, x0)
         row["mode_on_first_heavy_layer"] = first

@@ -248,4 +248,8 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     assert free["spectral_radius"] > 1.0 + 3e-5, free
     assert free["mode_on_first_heavy_layer"] > 0.5, free
     assert capped["linearity"] < 1e-5 and free["linearity"] < 1e-5, (capped, free)
+    # the bulk's nu dt / dx^2 at this step: 1e-4 m2/s x 1e-7 s / (2e-3 m)^2 = 2.5e-6, far
+    # below the threshold at which the default scene spares it from the cap
+    assert capped["heavy_viscous_number"] == pytest.approx(2.5e-6, rel=1e-9)
+    assert capped["default_spares_heavy"] is False
 
