@@ -291,18 +291,18 @@ def heavy_viscous_number(sim, dt):
     default ``Scene.corrector_cap_viscous_number`` would spare them from the cap at this
     step."""
     from sphframe import Scene
+    from sphframe.schemes.balanced import viscous_numbers
 
     st = sim.state
-    nf = st.n_fluid
-    mu = st.arrays.get("mu")
-    if mu is None:
+    st.dt = dt
+    number = viscous_numbers(st, sim.scene.dx)
+    if number is None:
         return {"heavy_viscous_number": None, "default_spares_heavy": False}
-    rho = st.rho[:nf]
-    heavy = rho == rho.max()
-    number = float((mu[:nf][heavy] / rho[heavy]).min() * dt / sim.scene.dx ** 2)
+    rho = st.rho[: st.n_fluid]
+    least = float(number[rho == rho.max()].min())
     default = Scene.__dataclass_fields__["corrector_cap_viscous_number"].default
-    return {"heavy_viscous_number": number,
-            "default_spares_heavy": default is not None and number >= default}
+    return {"heavy_viscous_number": least,
+            "default_spares_heavy": default is not None and least >= default}
 
 
 def run(nx, ratio, cap, dt, case="light-drop", gamma=0.0):

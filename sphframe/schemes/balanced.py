@@ -55,6 +55,18 @@ from .base import Scheme, Stopwatch
 log = logging.getLogger("sphframe")
 
 
+def viscous_numbers(state, dx):
+    """Each fluid particle's viscous number ``nu dt / dx^2`` (``nu = mu / rho``, ``dt``
+    the state's step) for the corrector cap's exemption
+    (:meth:`BalancedScheme.cap_exemptions`); None without the viscosity plugin's ``mu``
+    or before a step is chosen."""
+    mu = state.arrays.get("mu")
+    if mu is None or not state.dt > 0.0:
+        return None
+    nf = state.n_fluid
+    return mu[:nf] / state.rho[:nf] * (state.dt / (dx * dx))
+
+
 class BalancedScheme(Scheme):
     """First-order predictor-corrector projection with balanced forces (the default)."""
 
@@ -271,16 +283,12 @@ class BalancedScheme(Scheme):
         (viscosity-limited steps) sits at 0.035, the held drop at its default viscosities
         at 5.3e-4, capped. Without the viscosity plugin nothing is spared."""
         thr = self.cap_viscous_number
-        st = self.state
-        mu = st.arrays.get("mu")
-        if thr is None or mu is None or not st.dt > 0.0:
+        number = None if thr is None else viscous_numbers(self.state, self.scene.dx)
+        if number is None:
             return self._exempt[:0]
-        nf = st.n_fluid
-        if self._exempt.shape[0] != nf:
-            self._exempt = np.zeros(nf, dtype=np.uint8)
-        dx = self.scene.dx
-        np.greater_equal(mu[:nf] / st.rho[:nf] * (st.dt / (dx * dx)), thr, out=self._exempt,
-                         casting="unsafe")
+        if self._exempt.shape[0] != number.shape[0]:
+            self._exempt = np.zeros(number.shape[0], dtype=np.uint8)
+        np.greater_equal(number, thr, out=self._exempt, casting="unsafe")
         return self._exempt
 
     def relaxation_fraction(self, dt, dt_natural) -> float:
