@@ -1,0 +1,262 @@
+"""What order in time `ipc2` reaches when its projection is exact: an experiment (issue 14).
+
+    python benchmarks/compatible_projection.py                 # order study, nx 30, t 0.05
+    python benchmarks/compatible_projection.py --nx 20 --shifting --json
+    python benchmarks/compatible_projection.py --long --dt 0.005   # to t = 0.5, L1 vs exact
+
+`ipc2` is first order in time once a pressure acts (README, time-stepping schemes): its
+pressure equation's Laplacian L is not the divergence of the corrected gradient G, so each
+projection leaves a divergence of order dt. This script swaps in a projection that is exact
+for the pair (G, D) with D = -V^-1 G^T V, the adjoint of the corrected gradient in the
+volume-weighted inner product: the pressure solves K p = G^T V v / tau with the symmetric
+K = G^T V G, and v - tau G p then has D v = 0 in every mode the solve keeps.
+
+K has near-null modes (on a lattice the checkerboards are exact null modes of G; on a
+disordered set they are merely weak), and they decide everything:
+- the pseudo-inverse keeps only the modes with an eigenvalue above ``--cut`` times the
+  largest (``--cut 1e-12`` keeps them all; ``1e-2`` drops the weak ones);
+- ``--history-cut`` (default: ``--cut``) cuts the pressure that ipc2 keeps for its next kick
+  and reports: the weak modes' pressure, of order 1 / (tau sigma), re-applied at the next
+  positions, is where a long run goes unstable.
+
+The solve is a dense eigendecomposition: doubly periodic single-phase scenes of at most
+3600 particles, Taylor-Green only. It is a measurement, not a scheme of sphframe's.
+
+Order study (default): Taylor-Green, ``--nx`` (30), to ``--t-end`` (0.05) with fixed steps
+``--dts`` (0.005 ... 0.000625) against ``--ref`` (0.000078125), shifting off unless
+``--shifting``; for ``ipc2`` and the compatible projection, the velocity L1 difference to
+the scheme's own reference, particle by particle, the orders between consecutive steps,
+and the mean |D v| / |D v*| the projection left (the last step of the finest run).
+``--long``: both schemes at ``--dt`` to t = 0.5 with shifting; the L1 error of |v|
+against the exact vortex (PySPH's measure) and the pressure range at t = 0.1 ... 0.5.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import types
+
+import numpy as np
+
+MAX_PARTICLES = 3600
+NAME = "ipc2-compatible"
+
+
+def gradient_matrices(st, nb, weight):
+    """The corrected gradient of ``sphframe.operators.gradient`` over fluid neighbours with
+    the per-pair ``weight``, as two sparse (n_fluid, n_fluid) matrices (x and y rows)."""
+    import scipy.sparse as sp
+
+    nf = st.n_fluid
+    off = nb.offsets
+    rows = np.repeat(np.arange(nf), np.diff(off[: nf + 1]))
+    k = np.arange(off[nf])
+    cols = nb.j[k].astype(np.int64)
+    fluid = cols < nf
+    rows, k, cols = rows[fluid], k[fluid], cols[fluid]
+    c = st.vol[cols] * nb.f[k] * weight[k]
+    raw = []
+    for r in (nb.rx, nb.ry):
+        g = sp.csr_matrix((c * r[k], (rows, cols)), shape=(nf, nf))
+        raw.append(g - sp.diags(np.asarray(g.sum(axis=1)).ravel()))
+    b = st.quantity("correction_fluid")[:nf]
+    gx = sp.diags(b[:, 0, 0]) @ raw[0] + sp.diags(b[:, 0, 1]) @ raw[1]
+    gy = sp.diags(b[:, 1, 0]) @ raw[0] + sp.diags(b[:, 1, 1]) @ raw[1]
+    return gx.tocsr(), gy.tocsr()
+
+
+def adjoint_divergence(st, gx, gy, v):
+    """``D v = -V^-1 G^T V v`` at the fluid particles."""
+    vol = st.vol[: st.n_fluid]
+    return -(gx.T @ (vol * v[:, 0]) + gy.T @ (vol * v[:, 1])) / vol
+
+
+def _scheme_class():
+    from sphframe.schemes.ipc2 import IPC2Scheme
+
+    class CompatibleIPC2(IPC2Scheme):
+        """ipc2 with the projection exact for (G, -V^-1 G^T V) in the modes it keeps."""
+
+        name = NAME
+        cut = 1e-2
+        history_cut = None
+
+        def attach(self, model):
+            sc = model.scene
+            periodic = all(k == "periodic" for k in sc.side_kinds.values())
+            if sc.dim != 2 or len(sc.fluids) != 1 or not periodic:
+                raise ValueError(f"{NAME}: a doubly periodic single-phase 2D scene only")
+            super().attach(model)
+            if self.state.n_fluid > MAX_PARTICLES:
+                raise ValueError(f"{NAME}: at most {MAX_PARTICLES} particles (a dense "
+                                 f"eigendecomposition a step), got {self.state.n_fluid}")
+            self.leftover = float("nan")
+
+        def solve_pressure(self, nb, tau, sw, relax=0.0):
+            import scipy.sparse as sp
+
+            st = self.state
+            nf = st.n_fluid
+            inv_acc = self.acceleration_pairs(nb, self.inverse_density_pairs(nb))
+            gx, gy = gradient_matrices(st, nb, inv_acc)
+            vol = sp.diags(st.vol[:nf])
+            k = (gx.T @ vol @ gx + gy.T @ vol @ gy).toarray()
+            v = st.v[:nf]
+            rhs = (gx.T @ (st.vol[:nf] * v[:, 0]) + gy.T @ (st.vol[:nf] * v[:, 1])) / tau
+            lam, modes = np.linalg.eigh(k)
+            coef = modes.T @ rhs
+
+            def pressure(cut):
+                keep = lam > cut * lam[-1]
+                p = modes[:, keep] @ (coef[keep] / lam[keep])
+                return p - p.mean()
+
+            st.p[:nf] = pressure(self.cut)
+            hist = self.history_cut
+            self._p_hist = None if hist is None or hist == self.cut else pressure(hist)
+            self._g = (gx, gy)
+            self._div_before = float(np.abs(adjoint_divergence(st, gx, gy, v)).mean())
+            self._acc_bal[:] = 0.0
+            sw.lap("ppe_solve")
+            return sp.csr_matrix(k), inv_acc
+
+        def _project(self, nb, tau, sw):
+            a, inv = super()._project(nb, tau, sw)
+            st = self.state
+            after = float(np.abs(adjoint_divergence(st, *self._g, st.v[:st.n_fluid])).mean())
+            self.leftover = after / self._div_before if self._div_before > 0 else 0.0
+            if self._p_hist is not None:
+                st.p[: st.n_fluid] = self._p_hist
+            return a, inv
+
+    return CompatibleIPC2
+
+
+def register(cut, history_cut):
+    """Make the compatible scheme known to ``Simulation(scheme=...)`` under :data:`NAME`."""
+    from sphframe import schemes
+
+    cls = _scheme_class()
+    cls.cut, cls.history_cut = cut, history_cut
+    mod = types.ModuleType("_sphframe_compatible_projection")
+    mod.CompatibleIPC2 = cls
+    sys.modules[mod.__name__] = mod
+    schemes.SCHEMES[NAME] = f"{mod.__name__}:CompatibleIPC2"
+
+
+def _sim(scheme, nx, dt, shifting):
+    from sphframe import Simulation, cases
+
+    sc = cases.get("taylor-green").scene(nx, shifting=shifting)
+    sc.dt_fixed = dt
+    return Simulation(sc, threads=1, scheme=scheme)
+
+
+def _advance(sim, t):
+    while sim.state.t < t * (1 - 1e-12):
+        sim.step(t)
+
+
+def l1(a, b):
+    return float(np.mean(np.linalg.norm(a - b, axis=1)) / np.mean(np.linalg.norm(b, axis=1)))
+
+
+def exact_velocity(x, t, nu=0.01):
+    k = 2.0 * np.pi
+    e = np.exp(-2.0 * k * k * nu * t)
+    return np.stack([-np.cos(k * x[:, 0]) * np.sin(k * x[:, 1]) * e,
+                     np.sin(k * x[:, 0]) * np.cos(k * x[:, 1]) * e], axis=1)
+
+
+def order_study(scheme, nx, t_end, dts, ref, shifting):
+    t0 = time.perf_counter()
+    runs = []
+    for dt in [ref, *dts]:
+        sim = _sim(scheme, nx, dt, shifting)
+        _advance(sim, t_end)
+        runs.append(sim)
+    vr = runs[0].state.fluid_by_id("v")
+    diffs = [l1(s.state.fluid_by_id("v"), vr) for s in runs[1:]]
+    orders = [float(np.log(diffs[k] / diffs[k + 1]) / np.log(dts[k] / dts[k + 1]))
+              for k in range(len(dts) - 1)]
+    return {"scheme": scheme, "nx": nx, "t": t_end, "shifting": shifting, "ref": ref,
+            "dts": dts, "diff": [float(f"{d:.4g}") for d in diffs],
+            "orders": [round(o, 2) for o in orders],
+            "leftover_divergence": getattr(runs[-1].scheme, "leftover", None),
+            "wall_s": round(time.perf_counter() - t0, 1)}
+
+
+def long_run(scheme, nx, dt):
+    t0 = time.perf_counter()
+    sim = _sim(scheme, nx, dt, True)
+    st = sim.state
+    nf = st.n_fluid
+    rows = []
+    for t in (0.1, 0.2, 0.3, 0.4, 0.5):
+        _advance(sim, t)
+        v, ve = st.v[:nf], exact_velocity(st.x[:nf], st.t)
+        speed, exact = np.linalg.norm(v, axis=1), np.linalg.norm(ve, axis=1)
+        err = np.mean(np.abs(speed - exact)) / np.mean(exact)
+        rows.append({"t": t, "l1_error": float(f"{err:.4g}"),
+                     "pressure_range": float(f"{np.ptp(st.p[:nf]):.4g}")})
+    return {"scheme": scheme, "nx": nx, "dt": dt, "steps": st.step, "records": rows,
+            "wall_s": round(time.perf_counter() - t0, 1)}
+
+
+def _positive(name, value, hi=None):
+    if not value > 0.0 or (hi is not None and value > hi):
+        rng = f"(0, {hi}]" if hi is not None else "(0, inf)"
+        raise SystemExit(f"compatible_projection: {name} = {value} is out of range {rng}")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--nx", type=int, default=30)
+    p.add_argument("--t-end", type=float, default=0.05)
+    p.add_argument("--dts", type=float, nargs="+", default=[0.005, 0.0025, 0.00125, 0.000625])
+    p.add_argument("--ref", type=float, default=0.000078125)
+    p.add_argument("--shifting", action="store_true", help="shifting on in the order study")
+    p.add_argument("--cut", type=float, default=1e-2,
+                   help="keep the modes of K above this fraction of its largest eigenvalue")
+    p.add_argument("--history-cut", type=float, default=None,
+                   help="the same for the pressure kept for the next kick (default --cut)")
+    p.add_argument("--long", action="store_true", help="to t = 0.5 with shifting at --dt")
+    p.add_argument("--dt", type=float, default=0.005, help="the step of --long (s)")
+    p.add_argument("--json", action="store_true", help="JSON lines only")
+    a = p.parse_args(argv)
+    if not 8 <= a.nx <= 60:
+        raise SystemExit(f"compatible_projection: --nx = {a.nx} is out of range [8, 60] "
+                         f"(at most {MAX_PARTICLES} particles: a dense solve a step)")
+    _positive("--cut", a.cut, 1.0)
+    if a.history_cut is not None:
+        _positive("--history-cut", a.history_cut, 1.0)
+    _positive("--t-end", a.t_end, 0.5)
+    _positive("--ref", a.ref, 0.1)
+    _positive("--dt", a.dt, 0.1)
+    for dt in a.dts:
+        _positive("--dts", dt, 0.1)
+    if min(a.dts) <= a.ref:
+        raise SystemExit(f"compatible_projection: --ref = {a.ref} must be below every "
+                         f"--dts ({min(a.dts)})")
+    register(a.cut, a.history_cut)
+    for scheme in ("ipc2", NAME):
+        row = (long_run(scheme, a.nx, a.dt) if a.long
+               else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
+        if scheme == NAME:
+            row.update(cut=a.cut, history_cut=a.history_cut)
+        print(json.dumps(row), flush=True)
+        if not a.json:
+            if a.long:
+                print("  " + "; ".join(f"t {r['t']}: L1 {100 * r['l1_error']:.2f} %, p range "
+                                       f"{r['pressure_range']}" for r in row["records"]),
+                      file=sys.stderr)
+            else:
+                print(f"  {scheme}: differences {row['diff']}, orders {row['orders']}",
+                      file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
