@@ -261,39 +261,55 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     (["--history-cut", "2"], "--history-cut = 2.0 is out of range (0, 1.0]"),
     (["--dts", "0.001", "--ref", "0.001"], "--ref = 0.001 must be below every --dts"),
 ])
-def test_compatible_projection_rejects_bad_options_before_running(args, needle):
+def test_exact_projection_rejects_bad_options_before_running(args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")
                        .replace("[", r"\[").replace("]", r"\]")):
-        _bench("compatible_projection").main(args)
+        _bench("exact_projection").main(args)
 
 
-def test_the_compatible_projection_is_exact_in_the_modes_it_keeps():
-    """benchmarks/compatible_projection.py: with every mode of K = G^T V G kept (a cut
-    below round-off), the projected velocity has D v = -V^-1 G^T V v = 0 to round-off
-    (relative to D v*); with the default cut (weak modes dropped) part of it stays, in
-    those modes; ipc2's own projection, whose Laplacian is not D G, leaves a D-divergence
-    orders of magnitude above round-off. Refused on a scene with walls."""
+@pytest.mark.parametrize("pair", ["consistent", "adjoint"])
+def test_the_exact_projection_is_exact_in_the_modes_it_keeps(pair):
+    """benchmarks/exact_projection.py, one step at nx = 12. With every mode of K = D G
+    kept (a cut below round-off) the pressure is K's least-squares solution to round-off
+    (K^T r = 0). For the gradient's adjoint that is D v = 0 to round-off; for the corrected
+    divergence, whose K is not symmetric, the part of D v* outside K's range stays
+    (measured: 6.5 % of it), still a thirteenth of what ipc2's own projection leaves. With
+    the default cut (weak modes dropped) the solve is no longer exact. Refused on a scene
+    with walls."""
     import numpy as np
 
     from sphframe import Simulation, cases
 
-    mod = _bench("compatible_projection")
+    mod = _bench("exact_projection")
 
     def divergence_after_one_step(scheme):
         sim = mod._sim(scheme, 12, 0.004, False)
         sim.step()
         st, nb, sch = sim.state, sim.model.nbrs, sim.scheme
-        g = mod.gradient_matrices(st, nb, sch.acceleration_pairs(nb, sch.inverse_density_pairs(nb)))
-        return sim, float(np.abs(mod.adjoint_divergence(st, *g, st.v[:st.n_fluid])).mean())
+        v = st.v[:st.n_fluid]
+        if pair == "adjoint":
+            g = mod.gradient_matrices(st, nb, sch.acceleration_pairs(
+                nb, sch.inverse_density_pairs(nb)))
+            div = mod.adjoint_divergence(st, *g, v)
+        else:
+            div = mod.corrected_divergence(*mod.gradient_matrices(
+                st, nb, np.ones(nb.n_pairs)), v)
+        return sim, float(np.abs(div).mean())
 
-    left, absolute = {}, {}
+    sims, absolute = {}, {}
     for cut in (1e-13, 1e-2):
-        mod.register(cut, None)
-        sim, absolute[cut] = divergence_after_one_step(mod.NAME)
-        left[cut] = sim.scheme.leftover
-    assert left[1e-13] < 1e-9, left
-    assert 1e-8 < left[1e-2] < 1.0, left
+        mod.register(cut, None, pair)
+        sims[cut], absolute[cut] = divergence_after_one_step(mod.NAME)
+    assert sims[1e-13].scheme.optimality < 1e-12
+    assert sims[1e-2].scheme.optimality > 1e-10
     _, ipc2 = divergence_after_one_step("ipc2")
-    assert ipc2 > 1e4 * absolute[1e-13], (ipc2, absolute)
+    if pair == "adjoint":
+        assert sims[1e-13].scheme.leftover < 1e-9
+        assert ipc2 > 1e4 * absolute[1e-13], (ipc2, absolute)
+    else:
+        assert 0.01 < sims[1e-13].scheme.leftover < 0.2
+        assert ipc2 > 5.0 * absolute[1e-13], (ipc2, absolute)
     with pytest.raises(ValueError, match="doubly periodic single-phase"):
         Simulation(cases.get("couette").scene(10), scheme=mod.NAME)
+    with pytest.raises(ValueError, match="pair must be one of"):
+        mod.register(1e-2, None, "staggered")

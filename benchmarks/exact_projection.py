@@ -1,32 +1,38 @@
 """What order in time `ipc2` reaches when its projection is exact: an experiment (issue 14).
 
-    python benchmarks/compatible_projection.py                 # order study, nx 30, t 0.05
-    python benchmarks/compatible_projection.py --nx 20 --shifting --json
-    python benchmarks/compatible_projection.py --long --dt 0.005   # to t = 0.5, L1 vs exact
+    python benchmarks/exact_projection.py                 # order study, nx 20, t 0.05
+    python benchmarks/exact_projection.py --pair adjoint --nx 30 --json
+    python benchmarks/exact_projection.py --long --dt 0.0025 --history-cut 0.3
 
 `ipc2` is first order in time once a pressure acts (README, time-stepping schemes): its
 pressure equation's Laplacian L is not the divergence of the corrected gradient G, so each
 projection leaves a divergence of order dt. This script swaps in a projection that is exact
-for the pair (G, D) with D = -V^-1 G^T V, the adjoint of the corrected gradient in the
-volume-weighted inner product: the pressure solves K p = G^T V v / tau with the symmetric
-K = G^T V G, and v - tau G p then has D v = 0 in every mode the solve keeps.
+for a divergence D and the corrected gradient G: the pressure solves K p = D v / tau with
+K = D G, so that v - tau G p has D v = 0 in every mode the solve keeps. Two pairs:
 
-K has near-null modes (on a lattice the checkerboards are exact null modes of G; on a
+- ``--pair consistent`` (default): D_c, the trace of the corrected velocity gradient
+  (exact for linear fields); K = D_c G is not symmetric and is solved by a truncated SVD.
+- ``--pair adjoint``: D = -V^-1 G^T V, the adjoint of G in the volume-weighted inner
+  product; K = G^T V G (times V^-1) is symmetric, solved by a truncated eigendecomposition.
+  The adjoint of a difference-form gradient is a sum-form divergence, which is not
+  consistent on a disordered particle set.
+
+K has weak modes (on a lattice the checkerboards are exact null modes of G; on a
 disordered set they are merely weak), and they decide everything:
-- the pseudo-inverse keeps only the modes with an eigenvalue above ``--cut`` times the
-  largest (``--cut 1e-12`` keeps them all; ``1e-2`` drops the weak ones);
+- the solve keeps only the modes above ``--cut`` times the largest singular value (or
+  eigenvalue); ``--cut 1e-12`` keeps them all;
 - ``--history-cut`` (default: ``--cut``) cuts the pressure that ipc2 keeps for its next kick
   and reports: the weak modes' pressure, of order 1 / (tau sigma), re-applied at the next
   positions, is where a long run goes unstable.
 
-The solve is a dense eigendecomposition: doubly periodic single-phase scenes of at most
-3600 particles, Taylor-Green only. It is a measurement, not a scheme of sphframe's.
+The solve is dense: doubly periodic single-phase scenes of at most 3600 particles,
+Taylor-Green only. It is a measurement, not a scheme of sphframe's.
 
-Order study (default): Taylor-Green, ``--nx`` (30), to ``--t-end`` (0.05) with fixed steps
+Order study (default): Taylor-Green, ``--nx`` (20), to ``--t-end`` (0.05) with fixed steps
 ``--dts`` (0.005 ... 0.000625) against ``--ref`` (0.000078125), shifting off unless
-``--shifting``; for ``ipc2`` and the compatible projection, the velocity L1 difference to
-the scheme's own reference, particle by particle, the orders between consecutive steps,
-and the mean |D v| / |D v*| the projection left (the last step of the finest run).
+``--shifting``; for ``ipc2`` and the exact projection, the velocity L1 difference to the
+scheme's own reference, particle by particle, the orders between consecutive steps, and
+the mean |D v| / |D v*| the projection left (the last step of the finest run).
 ``--long``: both schemes at ``--dt`` to t = 0.5 with shifting; the L1 error of |v|
 against the exact vortex (PySPH's measure) and the pressure range at t = 0.1 ... 0.5.
 """
@@ -42,7 +48,8 @@ import types
 import numpy as np
 
 MAX_PARTICLES = 3600
-NAME = "ipc2-compatible"
+NAME = "ipc2-exact"
+PAIRS = ("consistent", "adjoint")
 
 
 def gradient_matrices(st, nb, weight):
@@ -74,13 +81,20 @@ def adjoint_divergence(st, gx, gy, v):
     return -(gx.T @ (vol * v[:, 0]) + gy.T @ (vol * v[:, 1])) / vol
 
 
+def corrected_divergence(dx, dy, v):
+    """``D_c v``, the trace of the corrected gradient of ``v`` (``dx``, ``dy``: the
+    unweighted :func:`gradient_matrices`)."""
+    return dx @ v[:, 0] + dy @ v[:, 1]
+
+
 def _scheme_class():
     from sphframe.schemes.ipc2 import IPC2Scheme
 
-    class CompatibleIPC2(IPC2Scheme):
-        """ipc2 with the projection exact for (G, -V^-1 G^T V) in the modes it keeps."""
+    class ExactIPC2(IPC2Scheme):
+        """ipc2 with the projection exact for (G, D) in the modes it keeps."""
 
         name = NAME
+        pair = "consistent"
         cut = 1e-2
         history_cut = None
 
@@ -92,8 +106,14 @@ def _scheme_class():
             super().attach(model)
             if self.state.n_fluid > MAX_PARTICLES:
                 raise ValueError(f"{NAME}: at most {MAX_PARTICLES} particles (a dense "
-                                 f"eigendecomposition a step), got {self.state.n_fluid}")
+                                 f"solve a step), got {self.state.n_fluid}")
             self.leftover = float("nan")
+
+        def divergence(self, v):
+            """``D v`` of the pair, at the operators of the last solve."""
+            if self.pair == "adjoint":
+                return adjoint_divergence(self.state, *self._g, v)
+            return corrected_divergence(*self._d, v)
 
         def solve_pressure(self, nb, tau, sw, relax=0.0):
             import scipy.sparse as sp
@@ -101,24 +121,36 @@ def _scheme_class():
             st = self.state
             nf = st.n_fluid
             inv_acc = self.acceleration_pairs(nb, self.inverse_density_pairs(nb))
-            gx, gy = gradient_matrices(st, nb, inv_acc)
-            vol = sp.diags(st.vol[:nf])
-            k = (gx.T @ vol @ gx + gy.T @ vol @ gy).toarray()
+            self._g = gx, gy = gradient_matrices(st, nb, inv_acc)
             v = st.v[:nf]
-            rhs = (gx.T @ (st.vol[:nf] * v[:, 0]) + gy.T @ (st.vol[:nf] * v[:, 1])) / tau
-            lam, modes = np.linalg.eigh(k)
-            coef = modes.T @ rhs
+            if self.pair == "adjoint":
+                vol = st.vol[:nf]
+                k = (gx.T @ sp.diags(vol) @ gx + gy.T @ sp.diags(vol) @ gy).toarray()
+                rhs = (gx.T @ (vol * v[:, 0]) + gy.T @ (vol * v[:, 1])) / tau
+                sigma, modes = np.linalg.eigh(k)
+                left = right = modes
+            else:
+                self._d = dx, dy = gradient_matrices(st, nb, np.ones(nb.n_pairs))
+                k = (dx @ gx + dy @ gy).toarray()
+                rhs = corrected_divergence(dx, dy, v) / tau
+                left, sigma, right_t = np.linalg.svd(k)
+                right = right_t.T
+            coef = left.T @ rhs
+            top = np.abs(sigma).max()
 
             def pressure(cut):
-                keep = lam > cut * lam[-1]
-                p = modes[:, keep] @ (coef[keep] / lam[keep])
+                keep = sigma > cut * top
+                p = right[:, keep] @ (coef[keep] / sigma[keep])
                 return p - p.mean()
 
             st.p[:nf] = pressure(self.cut)
+            # the least-squares optimality of the solve: K^T (rhs - K p) against K^T rhs
+            # (zero, to round-off, when every mode is kept)
+            resid = rhs - k @ st.p[:nf]
+            self.optimality = float(np.linalg.norm(k.T @ resid) / np.linalg.norm(k.T @ rhs))
             hist = self.history_cut
             self._p_hist = None if hist is None or hist == self.cut else pressure(hist)
-            self._g = (gx, gy)
-            self._div_before = float(np.abs(adjoint_divergence(st, gx, gy, v)).mean())
+            self._div_before = float(np.abs(self.divergence(v)).mean())
             self._acc_bal[:] = 0.0
             sw.lap("ppe_solve")
             return sp.csr_matrix(k), inv_acc
@@ -126,25 +158,28 @@ def _scheme_class():
         def _project(self, nb, tau, sw):
             a, inv = super()._project(nb, tau, sw)
             st = self.state
-            after = float(np.abs(adjoint_divergence(st, *self._g, st.v[:st.n_fluid])).mean())
+            after = float(np.abs(self.divergence(st.v[:st.n_fluid])).mean())
             self.leftover = after / self._div_before if self._div_before > 0 else 0.0
             if self._p_hist is not None:
                 st.p[: st.n_fluid] = self._p_hist
             return a, inv
 
-    return CompatibleIPC2
+    return ExactIPC2
 
 
-def register(cut, history_cut):
-    """Make the compatible scheme known to ``Simulation(scheme=...)`` under :data:`NAME`."""
+def register(cut, history_cut, pair="consistent"):
+    """Make the exact projection's scheme known to ``Simulation(scheme=...)`` under
+    :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``) and cuts."""
     from sphframe import schemes
 
+    if pair not in PAIRS:
+        raise ValueError(f"register: pair must be one of {PAIRS}, got {pair!r}")
     cls = _scheme_class()
-    cls.cut, cls.history_cut = cut, history_cut
-    mod = types.ModuleType("_sphframe_compatible_projection")
-    mod.CompatibleIPC2 = cls
+    cls.cut, cls.history_cut, cls.pair = cut, history_cut, pair
+    mod = types.ModuleType("_sphframe_exact_projection")
+    mod.ExactIPC2 = cls
     sys.modules[mod.__name__] = mod
-    schemes.SCHEMES[NAME] = f"{mod.__name__}:CompatibleIPC2"
+    schemes.SCHEMES[NAME] = f"{mod.__name__}:ExactIPC2"
 
 
 def _sim(scheme, nx, dt, shifting):
@@ -209,18 +244,20 @@ def long_run(scheme, nx, dt):
 def _positive(name, value, hi=None):
     if not value > 0.0 or (hi is not None and value > hi):
         rng = f"(0, {hi}]" if hi is not None else "(0, inf)"
-        raise SystemExit(f"compatible_projection: {name} = {value} is out of range {rng}")
+        raise SystemExit(f"exact_projection: {name} = {value} is out of range {rng}")
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--nx", type=int, default=30)
+    p.add_argument("--nx", type=int, default=20)
+    p.add_argument("--pair", choices=PAIRS, default="consistent",
+                   help="the divergence the projection makes exact (see the docstring)")
     p.add_argument("--t-end", type=float, default=0.05)
     p.add_argument("--dts", type=float, nargs="+", default=[0.005, 0.0025, 0.00125, 0.000625])
     p.add_argument("--ref", type=float, default=0.000078125)
     p.add_argument("--shifting", action="store_true", help="shifting on in the order study")
     p.add_argument("--cut", type=float, default=1e-2,
-                   help="keep the modes of K above this fraction of its largest eigenvalue")
+                   help="keep the modes of K above this fraction of its largest one")
     p.add_argument("--history-cut", type=float, default=None,
                    help="the same for the pressure kept for the next kick (default --cut)")
     p.add_argument("--long", action="store_true", help="to t = 0.5 with shifting at --dt")
@@ -228,7 +265,7 @@ def main(argv=None):
     p.add_argument("--json", action="store_true", help="JSON lines only")
     a = p.parse_args(argv)
     if not 8 <= a.nx <= 60:
-        raise SystemExit(f"compatible_projection: --nx = {a.nx} is out of range [8, 60] "
+        raise SystemExit(f"exact_projection: --nx = {a.nx} is out of range [8, 60] "
                          f"(at most {MAX_PARTICLES} particles: a dense solve a step)")
     _positive("--cut", a.cut, 1.0)
     if a.history_cut is not None:
@@ -239,14 +276,14 @@ def main(argv=None):
     for dt in a.dts:
         _positive("--dts", dt, 0.1)
     if min(a.dts) <= a.ref:
-        raise SystemExit(f"compatible_projection: --ref = {a.ref} must be below every "
+        raise SystemExit(f"exact_projection: --ref = {a.ref} must be below every "
                          f"--dts ({min(a.dts)})")
-    register(a.cut, a.history_cut)
+    register(a.cut, a.history_cut, a.pair)
     for scheme in ("ipc2", NAME):
         row = (long_run(scheme, a.nx, a.dt) if a.long
                else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
         if scheme == NAME:
-            row.update(cut=a.cut, history_cut=a.history_cut)
+            row.update(pair=a.pair, cut=a.cut, history_cut=a.history_cut)
         print(json.dumps(row), flush=True)
         if not a.json:
             if a.long:
