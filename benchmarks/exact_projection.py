@@ -1,8 +1,8 @@
 """What order in time `ipc2` reaches when its projection is exact: an experiment (issue 14).
 
     python benchmarks/exact_projection.py                 # order study, nx 20, t 0.05
-    python benchmarks/exact_projection.py --pair adjoint --nx 30 --json
-    python benchmarks/exact_projection.py --long --dt 0.0025 --history-cut 0.3
+    python benchmarks/exact_projection.py --coarse 0 --pair adjoint --nx 30 --json
+    python benchmarks/exact_projection.py --long --dt 0.0025
 
 `ipc2` is first order in time once a pressure acts (README, time-stepping schemes): its
 pressure equation's Laplacian L is not the divergence of the corrected gradient G, so each
@@ -24,6 +24,12 @@ disordered set they are merely weak), and they decide everything:
 - ``--history-cut`` (default: ``--cut``) cuts the pressure that ipc2 keeps for its next kick
   and reports: the weak modes' pressure, of order 1 / (tau sigma), re-applied at the next
   positions, is where a long run goes unstable.
+
+``--coarse C`` (default 2) does without a cut: the pressure lives on a periodic grid of
+spacing C dx, bilinearly interpolated to the particles (p = P q), and q is the
+least-squares solution of K P q = D v / tau. The pressure has fewer unknowns than the
+velocity, as in an inf-sup stable mixed method, so the weak modes cannot be excited.
+``--coarse 0`` puts the pressure at the particles and uses ``--cut``.
 
 The solve is dense: doubly periodic single-phase scenes of at most 3600 particles,
 Taylor-Green only. It is a measurement, not a scheme of sphframe's.
@@ -87,6 +93,26 @@ def corrected_divergence(dx, dy, v):
     return dx @ v[:, 0] + dy @ v[:, 1]
 
 
+def bilinear(x, cells, domain):
+    """Periodic bilinear interpolation from a ``cells`` x ``cells`` cell-centred grid over
+    the (square) ``domain`` to the points ``x``: a sparse (n, cells^2) matrix."""
+    import scipy.sparse as sp
+
+    h = domain.size[0] / cells
+    g = (x - np.asarray(domain.lo)[:2]) / h - 0.5
+    i0 = np.floor(g).astype(np.int64)
+    f = g - i0
+    rows, cols, vals = [], [], []
+    for di in (0, 1):
+        for dj in (0, 1):
+            w = (f[:, 0] if di else 1.0 - f[:, 0]) * (f[:, 1] if dj else 1.0 - f[:, 1])
+            rows.append(np.arange(len(x)))
+            cols.append(((i0[:, 0] + di) % cells) * cells + (i0[:, 1] + dj) % cells)
+            vals.append(w)
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(len(x), cells * cells))
+
+
 def _scheme_class():
     from sphframe.schemes.ipc2 import IPC2Scheme
 
@@ -97,6 +123,8 @@ def _scheme_class():
         pair = "consistent"
         cut = 1e-2
         history_cut = None
+        #: 0: the pressure at the particles (cut); k > 0: on a grid of spacing k dx
+        coarse = 0
 
         def attach(self, model):
             sc = model.scene
@@ -108,6 +136,12 @@ def _scheme_class():
                 raise ValueError(f"{NAME}: at most {MAX_PARTICLES} particles (a dense "
                                  f"solve a step), got {self.state.n_fluid}")
             self.leftover = float("nan")
+            if self.coarse:
+                cells = sc.domain.size[0] / (self.coarse * sc.dx)
+                self._grid = int(round(cells))
+                if abs(cells - self._grid) > 1e-9 or self._grid < 4:
+                    raise ValueError(f"{NAME}: coarse = {self.coarse} must divide the box "
+                                     f"into at least 4 cells of coarse * dx")
 
         def divergence(self, v):
             """``D v`` of the pair, at the operators of the last solve."""
@@ -127,29 +161,45 @@ def _scheme_class():
                 vol = st.vol[:nf]
                 k = (gx.T @ sp.diags(vol) @ gx + gy.T @ sp.diags(vol) @ gy).toarray()
                 rhs = (gx.T @ (vol * v[:, 0]) + gy.T @ (vol * v[:, 1])) / tau
-                sigma, modes = np.linalg.eigh(k)
-                left = right = modes
+                if not self.coarse:
+                    sigma, modes = np.linalg.eigh(k)
+                    left = right = modes
             else:
                 self._d = dx, dy = gradient_matrices(st, nb, np.ones(nb.n_pairs))
                 k = (dx @ gx + dy @ gy).toarray()
                 rhs = corrected_divergence(dx, dy, v) / tau
-                left, sigma, right_t = np.linalg.svd(k)
-                right = right_t.T
-            coef = left.T @ rhs
-            top = np.abs(sigma).max()
+                if not self.coarse:
+                    left, sigma, right_t = np.linalg.svd(k)
+                    right = right_t.T
+            if self.coarse:
+                # the pressure on a grid of spacing coarse * dx, interpolated bilinearly
+                # to the particles, p = P q: least squares on K P, no cut
+                interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
+                kp = k @ interp.toarray()
+                q, *_ = np.linalg.lstsq(kp, rhs, rcond=None)
+                p = interp @ q
+                st.p[:nf] = p - p.mean()
+                self._p_hist = None
+                resid = rhs - kp @ q
+                self.optimality = float(np.linalg.norm(kp.T @ resid)
+                                        / np.linalg.norm(kp.T @ rhs))
+            else:
+                coef = left.T @ rhs
+                top = np.abs(sigma).max()
 
-            def pressure(cut):
-                keep = sigma > cut * top
-                p = right[:, keep] @ (coef[keep] / sigma[keep])
-                return p - p.mean()
+                def pressure(cut):
+                    keep = sigma > cut * top
+                    p = right[:, keep] @ (coef[keep] / sigma[keep])
+                    return p - p.mean()
 
-            st.p[:nf] = pressure(self.cut)
-            # the least-squares optimality of the solve: K^T (rhs - K p) against K^T rhs
-            # (zero, to round-off, when every mode is kept)
-            resid = rhs - k @ st.p[:nf]
-            self.optimality = float(np.linalg.norm(k.T @ resid) / np.linalg.norm(k.T @ rhs))
-            hist = self.history_cut
-            self._p_hist = None if hist is None or hist == self.cut else pressure(hist)
+                st.p[:nf] = pressure(self.cut)
+                # the least-squares optimality of the solve: K^T (rhs - K p) against
+                # K^T rhs (zero, to round-off, when every mode is kept)
+                resid = rhs - k @ st.p[:nf]
+                self.optimality = float(np.linalg.norm(k.T @ resid)
+                                        / np.linalg.norm(k.T @ rhs))
+                hist = self.history_cut
+                self._p_hist = None if hist is None or hist == self.cut else pressure(hist)
             self._div_before = float(np.abs(self.divergence(v)).mean())
             self._acc_bal[:] = 0.0
             sw.lap("ppe_solve")
@@ -167,15 +217,16 @@ def _scheme_class():
     return ExactIPC2
 
 
-def register(cut, history_cut, pair="consistent"):
+def register(cut, history_cut, pair="consistent", coarse=0):
     """Make the exact projection's scheme known to ``Simulation(scheme=...)`` under
-    :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``) and cuts."""
+    :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``), its cuts and its
+    pressure grid (``coarse`` > 0: spacing ``coarse * dx``; 0: at the particles)."""
     from sphframe import schemes
 
     if pair not in PAIRS:
         raise ValueError(f"register: pair must be one of {PAIRS}, got {pair!r}")
     cls = _scheme_class()
-    cls.cut, cls.history_cut, cls.pair = cut, history_cut, pair
+    cls.cut, cls.history_cut, cls.pair, cls.coarse = cut, history_cut, pair, coarse
     mod = types.ModuleType("_sphframe_exact_projection")
     mod.ExactIPC2 = cls
     sys.modules[mod.__name__] = mod
@@ -260,6 +311,9 @@ def main(argv=None):
                    help="keep the modes of K above this fraction of its largest one")
     p.add_argument("--history-cut", type=float, default=None,
                    help="the same for the pressure kept for the next kick (default --cut)")
+    p.add_argument("--coarse", type=int, default=2,
+                   help="the pressure on a grid of spacing COARSE dx (least squares, no "
+                        "cut); 0: at the particles, with --cut")
     p.add_argument("--long", action="store_true", help="to t = 0.5 with shifting at --dt")
     p.add_argument("--dt", type=float, default=0.005, help="the step of --long (s)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
@@ -267,6 +321,8 @@ def main(argv=None):
     if not 8 <= a.nx <= 60:
         raise SystemExit(f"exact_projection: --nx = {a.nx} is out of range [8, 60] "
                          f"(at most {MAX_PARTICLES} particles: a dense solve a step)")
+    if not 0 <= a.coarse <= 4:
+        raise SystemExit(f"exact_projection: --coarse = {a.coarse} is out of range [0, 4]")
     _positive("--cut", a.cut, 1.0)
     if a.history_cut is not None:
         _positive("--history-cut", a.history_cut, 1.0)
@@ -278,12 +334,12 @@ def main(argv=None):
     if min(a.dts) <= a.ref:
         raise SystemExit(f"exact_projection: --ref = {a.ref} must be below every "
                          f"--dts ({min(a.dts)})")
-    register(a.cut, a.history_cut, a.pair)
+    register(a.cut, a.history_cut, a.pair, a.coarse)
     for scheme in ("ipc2", NAME):
         row = (long_run(scheme, a.nx, a.dt) if a.long
                else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
         if scheme == NAME:
-            row.update(pair=a.pair, cut=a.cut, history_cut=a.history_cut)
+            row.update(pair=a.pair, coarse=a.coarse, cut=a.cut, history_cut=a.history_cut)
         print(json.dumps(row), flush=True)
         if not a.json:
             if a.long:

@@ -260,6 +260,7 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     (["--cut", "0"], "--cut = 0.0 is out of range (0, 1.0]"),
     (["--history-cut", "2"], "--history-cut = 2.0 is out of range (0, 1.0]"),
     (["--dts", "0.001", "--ref", "0.001"], "--ref = 0.001 must be below every --dts"),
+    (["--coarse", "5"], "--coarse = 5 is out of range [0, 4]"),
 ])
 def test_exact_projection_rejects_bad_options_before_running(args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")
@@ -313,3 +314,29 @@ def test_the_exact_projection_is_exact_in_the_modes_it_keeps(pair):
         Simulation(cases.get("couette").scene(10), scheme=mod.NAME)
     with pytest.raises(ValueError, match="pair must be one of"):
         mod.register(1e-2, None, "staggered")
+
+
+def test_the_exact_projection_on_a_coarse_pressure_grid_is_a_least_squares_solve():
+    """benchmarks/exact_projection.py --coarse 2: the pressure on a grid of 2 dx, p = P q,
+    q the least-squares solution of K P q = D_c v / tau (K P has full column rank: no
+    cut), so (K P)^T r = 0 to round-off; it leaves less D_c-divergence than ipc2's own
+    projection. A grid that does not divide the box is refused at construction."""
+    import numpy as np
+
+    mod = _bench("exact_projection")
+    mod.register(1e-2, None, "consistent", 2)
+    sim = mod._sim(mod.NAME, 12, 0.004, False)
+    sim.step()
+    assert sim.scheme.optimality < 1e-10
+    st, nb = sim.state, sim.model.nbrs
+    dc = mod.gradient_matrices(st, nb, np.ones(nb.n_pairs))
+    mine = np.abs(mod.corrected_divergence(*dc, st.v[:st.n_fluid])).mean()
+    ipc2 = mod._sim("ipc2", 12, 0.004, False)
+    ipc2.step()
+    st, nb = ipc2.state, ipc2.model.nbrs
+    dc = mod.gradient_matrices(st, nb, np.ones(nb.n_pairs))
+    theirs = np.abs(mod.corrected_divergence(*dc, st.v[:st.n_fluid])).mean()
+    assert mine < 0.5 * theirs, (mine, theirs)
+    mod.register(1e-2, None, "consistent", 5)
+    with pytest.raises(ValueError, match="must divide the box"):
+        mod._sim(mod.NAME, 12, 0.004, False)
