@@ -130,6 +130,9 @@ def assemble(nbrs, vol, beta, n_fluid, dirichlet=None, bvalue=None, pin=-1, pair
     previous call with the same ``work`` is then overwritten: keep it only until the next.
     """
     if pair_coef is None:
+        if beta is None:
+            raise ValueError("assemble: give beta (one coefficient per particle) or "
+                             "pair_coef (one per neighbour pair); both are None")
         pair_coef = np.empty(nbrs.n_pairs)
         pair_mean(nbrs.offsets, nbrs.j, beta, n_fluid, HARMONIC, NONE, NONE, pair_coef)
     if dirichlet is not None:

@@ -37,6 +37,14 @@ def test_operator_approximates_laplacian_periodic(make_cloud, n, tol):
     assert np.all(rhs == 0.0)                       # pure Neumann: nothing moves to the RHS
 
 
+def test_assemble_without_coefficients_names_them(make_cloud):
+    # neither per-particle nor per-pair coefficients: a ValueError naming both arguments,
+    # not a typing error from inside the numba kernel
+    c = make_cloud(10, periodic=True)
+    with pytest.raises(ValueError, match="give beta .* or pair_coef"):
+        assemble(c.nbrs, c.vol, None, c.n)
+
+
 def test_operator_scales_with_beta(make_cloud):
     c = make_cloud(20, periodic=True)
     a1, _ = assemble(c.nbrs, c.vol, np.ones(c.n), c.n)
