@@ -175,6 +175,10 @@ def _scheme_class():
                 # the pressure on a grid of spacing coarse * dx, interpolated bilinearly
                 # to the particles, p = P q: least squares on K P, no cut
                 interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
+                if self.pair == "adjoint":
+                    # the rows of D = -V^-1 G^T V itself (K and D v scaled by 1 / V)
+                    k = k / st.vol[:nf, None]
+                    rhs = rhs / st.vol[:nf]
                 kp = k @ interp.toarray()
                 q, *_ = np.linalg.lstsq(kp, rhs, rcond=None)
                 p = interp @ q
