@@ -125,6 +125,8 @@ def _scheme_class():
         history_cut = None
         #: 0: the pressure at the particles (cut); k > 0: on a grid of spacing k dx
         coarse = 0
+        #: the coarse least squares: "dense" or "lsqr"
+        solver = "dense"
 
         def attach(self, model):
             sc = model.scene
@@ -136,6 +138,7 @@ def _scheme_class():
                 raise ValueError(f"{NAME}: at most {MAX_PARTICLES} particles (a dense "
                                  f"solve a step), got {self.state.n_fluid}")
             self.leftover = float("nan")
+            self.lsqr_iterations = []
             if self.coarse:
                 cells = sc.domain.size[0] / (self.coarse * sc.dx)
                 self._grid = int(round(cells))
@@ -180,7 +183,10 @@ def _scheme_class():
                     k = k / st.vol[:nf, None]
                     rhs = rhs / st.vol[:nf]
                 kp = k @ interp.toarray()
-                q, *_ = np.linalg.lstsq(kp, rhs, rcond=None)
+                if self.solver == "lsqr":
+                    q = self._lsqr(kp, rhs)
+                else:
+                    q, *_ = np.linalg.lstsq(kp, rhs, rcond=None)
                 p = interp @ q
                 st.p[:nf] = p - p.mean()
                 self._p_hist = None
@@ -209,6 +215,30 @@ def _scheme_class():
             sw.lap("ppe_solve")
             return sp.csr_matrix(k), inv_acc
 
+        def _lsqr(self, kp, rhs):
+            """LSQR on ``K P M^-1`` (``M``: the coarse grid's periodic 5-point Laplacian,
+            inverted by FFT), to 1e-8; the iterations of each solve go to
+            :attr:`lsqr_iterations`."""
+            import scipy.sparse.linalg as sla
+
+            n = self._grid
+            h = self.scene.domain.size[0] / n
+            k = 2.0 * np.pi * np.fft.fftfreq(n, d=h)
+            sym = -(4.0 / h**2) * (np.sin(k[:, None] * h / 2) ** 2
+                                   + np.sin(k[None, :] * h / 2) ** 2)
+            sym[0, 0] = 1.0
+
+            def minv(y):            # symmetric: its own transpose
+                f = np.fft.fft2(y.reshape(n, n)) / sym
+                f[0, 0] = 0.0
+                return np.real(np.fft.ifft2(f)).ravel()
+
+            op = sla.LinearOperator(kp.shape, matvec=lambda y: kp @ minv(y),
+                                    rmatvec=lambda r: minv(kp.T @ r))
+            out = sla.lsqr(op, rhs, atol=1e-8, btol=1e-8, iter_lim=1000)
+            self.lsqr_iterations.append(int(out[2]))
+            return minv(out[0])
+
         def _project(self, nb, tau, sw):
             a, inv = super()._project(nb, tau, sw)
             st = self.state
@@ -221,16 +251,20 @@ def _scheme_class():
     return ExactIPC2
 
 
-def register(cut, history_cut, pair="consistent", coarse=0):
+def register(cut, history_cut, pair="consistent", coarse=0, solver="dense"):
     """Make the exact projection's scheme known to ``Simulation(scheme=...)`` under
     :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``), its cuts and its
-    pressure grid (``coarse`` > 0: spacing ``coarse * dx``; 0: at the particles)."""
+    pressure grid (``coarse`` > 0: spacing ``coarse * dx``; 0: at the particles) and the
+    coarse solve (``"dense"`` or ``"lsqr"``)."""
     from sphframe import schemes
 
     if pair not in PAIRS:
         raise ValueError(f"register: pair must be one of {PAIRS}, got {pair!r}")
+    if solver not in ("dense", "lsqr"):
+        raise ValueError(f"register: solver must be 'dense' or 'lsqr', got {solver!r}")
     cls = _scheme_class()
     cls.cut, cls.history_cut, cls.pair, cls.coarse = cut, history_cut, pair, coarse
+    cls.solver = solver
     mod = types.ModuleType("_sphframe_exact_projection")
     mod.ExactIPC2 = cls
     sys.modules[mod.__name__] = mod
@@ -261,6 +295,12 @@ def exact_velocity(x, t, nu=0.01):
                      np.sin(k * x[:, 0]) * np.cos(k * x[:, 1]) * e], axis=1)
 
 
+def _iterations(sim):
+    """The LSQR iterations a solve of a run (mean, max), or None."""
+    its = getattr(sim.scheme, "lsqr_iterations", None)
+    return [round(float(np.mean(its)), 1), int(max(its))] if its else None
+
+
 def order_study(scheme, nx, t_end, dts, ref, shifting):
     t0 = time.perf_counter()
     runs = []
@@ -276,6 +316,7 @@ def order_study(scheme, nx, t_end, dts, ref, shifting):
             "dts": dts, "diff": [float(f"{d:.4g}") for d in diffs],
             "orders": [round(o, 2) for o in orders],
             "leftover_divergence": getattr(runs[-1].scheme, "leftover", None),
+            "lsqr_iterations_finest": _iterations(runs[-1]),
             "wall_s": round(time.perf_counter() - t0, 1)}
 
 
@@ -293,6 +334,7 @@ def long_run(scheme, nx, dt):
         rows.append({"t": t, "l1_error": float(f"{err:.4g}"),
                      "pressure_range": float(f"{np.ptp(st.p[:nf]):.4g}")})
     return {"scheme": scheme, "nx": nx, "dt": dt, "steps": st.step, "records": rows,
+            "lsqr_iterations": _iterations(sim),
             "wall_s": round(time.perf_counter() - t0, 1)}
 
 
@@ -318,6 +360,9 @@ def main(argv=None):
     p.add_argument("--coarse", type=int, default=2,
                    help="the pressure on a grid of spacing COARSE dx (least squares, no "
                         "cut); 0: at the particles, with --cut")
+    p.add_argument("--solver", choices=("dense", "lsqr"), default="dense",
+                   help="the coarse least squares: dense, or LSQR preconditioned by the "
+                        "coarse grid's Laplacian (FFT)")
     p.add_argument("--long", action="store_true", help="to t = 0.5 with shifting at --dt")
     p.add_argument("--dt", type=float, default=0.005, help="the step of --long (s)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
@@ -338,12 +383,15 @@ def main(argv=None):
     if min(a.dts) <= a.ref:
         raise SystemExit(f"exact_projection: --ref = {a.ref} must be below every "
                          f"--dts ({min(a.dts)})")
-    register(a.cut, a.history_cut, a.pair, a.coarse)
+    if a.solver == "lsqr" and a.coarse == 0:
+        raise SystemExit("exact_projection: --solver lsqr needs --coarse > 0")
+    register(a.cut, a.history_cut, a.pair, a.coarse, a.solver)
     for scheme in ("ipc2", NAME):
         row = (long_run(scheme, a.nx, a.dt) if a.long
                else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
         if scheme == NAME:
-            row.update(pair=a.pair, coarse=a.coarse, cut=a.cut, history_cut=a.history_cut)
+            row.update(pair=a.pair, coarse=a.coarse, solver=a.solver, cut=a.cut,
+                       history_cut=a.history_cut)
         print(json.dumps(row), flush=True)
         if not a.json:
             if a.long:

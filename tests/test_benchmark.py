@@ -261,6 +261,7 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     (["--history-cut", "2"], "--history-cut = 2.0 is out of range (0, 1.0]"),
     (["--dts", "0.001", "--ref", "0.001"], "--ref = 0.001 must be below every --dts"),
     (["--coarse", "5"], "--coarse = 5 is out of range [0, 4]"),
+    (["--solver", "lsqr", "--coarse", "0"], "--solver lsqr needs --coarse > 0"),
 ])
 def test_exact_projection_rejects_bad_options_before_running(args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")
@@ -337,6 +338,12 @@ def test_the_exact_projection_on_a_coarse_pressure_grid_is_a_least_squares_solve
     dc = mod.gradient_matrices(st, nb, np.ones(nb.n_pairs))
     theirs = np.abs(mod.corrected_divergence(*dc, st.v[:st.n_fluid])).mean()
     assert mine < 0.5 * theirs, (mine, theirs)
+    # LSQR, preconditioned by the coarse grid's Laplacian, finds the same pressure
+    mod.register(1e-2, None, "consistent", 2, "lsqr")
+    it = mod._sim(mod.NAME, 12, 0.004, False)
+    it.step()
+    assert it.scheme.optimality < 1e-6 and len(it.scheme.lsqr_iterations) == 2
+    assert np.abs(it.state.p - sim.state.p).max() < 1e-6 * np.abs(sim.state.p).max()
     mod.register(1e-2, None, "consistent", 5)
     with pytest.raises(ValueError, match="must divide the box"):
         mod._sim(mod.NAME, 12, 0.004, False)
