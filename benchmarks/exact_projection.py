@@ -288,13 +288,6 @@ def l1(a, b):
     return float(np.mean(np.linalg.norm(a - b, axis=1)) / np.mean(np.linalg.norm(b, axis=1)))
 
 
-def exact_velocity(x, t, nu=0.01):
-    k = 2.0 * np.pi
-    e = np.exp(-2.0 * k * k * nu * t)
-    return np.stack([-np.cos(k * x[:, 0]) * np.sin(k * x[:, 1]) * e,
-                     np.sin(k * x[:, 0]) * np.cos(k * x[:, 1]) * e], axis=1)
-
-
 def _iterations(sim):
     """The LSQR iterations a solve of a run (mean, max), or None."""
     its = getattr(sim.scheme, "lsqr_iterations", None)
@@ -321,6 +314,8 @@ def order_study(scheme, nx, t_end, dts, ref, shifting):
 
 
 def long_run(scheme, nx, dt):
+    from sphframe.cases.taylor_green import tg_velocity
+
     t0 = time.perf_counter()
     sim = _sim(scheme, nx, dt, True)
     st = sim.state
@@ -328,7 +323,7 @@ def long_run(scheme, nx, dt):
     rows = []
     for t in (0.1, 0.2, 0.3, 0.4, 0.5):
         _advance(sim, t)
-        v, ve = st.v[:nf], exact_velocity(st.x[:nf], st.t)
+        v, ve = st.v[:nf], tg_velocity(st.x[:nf], st.t, nu=sim.scene.meta["nu"])
         speed, exact = np.linalg.norm(v, axis=1), np.linalg.norm(ve, axis=1)
         err = np.mean(np.abs(speed - exact)) / np.mean(exact)
         rows.append({"t": t, "l1_error": float(f"{err:.4g}"),
