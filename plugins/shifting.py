@@ -54,29 +54,41 @@ def _add_capped(dr, i, sx, sy, sz, cap):
 
 
 @nb.njit(parallel=True, cache=True)
-def shift_kernel(offsets, j, rx, ry, rz, coef, cap, dr):
+def shift_kernel(offsets, j, rx, ry, rz, coef, cap, rc, dr):
     """Xu's displacement, ``coef_i`` (alpha U dt) per particle; ``rz``: the z separations
-    (``NO_Z`` in 2D: see sphframe.pairs)."""
+    (``NO_Z`` in 2D: see sphframe.pairs). ``rc`` > 0 tapers each term and the mean
+    distance ``r0`` by ``(1 - (r / rc)^2)^2`` (zero from ``rc`` on), so that the sum does
+    not jump when a neighbour crosses the support; ``rc`` = 0: Xu's sum as printed."""
     n = offsets.shape[0] - 1
     three = rz.ndim == 1
+    taper = rc > 0.0
     for i in nb.prange(n):
         sx = 0.0
         sy = 0.0
         sz = 0.0
         rsum = 0.0
+        wsum = 0.0
         for k in range(offsets[i], offsets[i + 1]):
             r2 = rx[k] * rx[k] + ry[k] * ry[k]
             if three:
                 r2 += rz[k] * rz[k]
             r = np.sqrt(r2)
             inv3 = 1.0 / (r2 * r)
+            if taper:
+                q2 = r2 / (rc * rc)
+                w = (1.0 - q2) * (1.0 - q2) if q2 < 1.0 else 0.0
+                inv3 *= w
+                rsum += w * r
+                wsum += w
+            else:
+                rsum += r
             sx += rx[k] * inv3
             sy += ry[k] * inv3
             if three:
                 sz += rz[k] * inv3
-            rsum += r
-        cnt = offsets[i + 1] - offsets[i]
-        r0 = rsum / cnt if cnt > 0 else 0.0
+        if not taper:
+            wsum = offsets[i + 1] - offsets[i]
+        r0 = rsum / wsum if wsum > 0 else 0.0
         sx *= coef[i] * r0 * r0
         sy *= coef[i] * r0 * r0
         sz *= coef[i] * r0 * r0
@@ -190,13 +202,20 @@ class Shifting(Plugin):
     paper's form shifts a drop in the middle by U, however slowly the fluid moves there).
     Wall particles count with their wall velocity, so next to a no-slip wall the relative
     speed is the shear across the support, next to a free-slip one the slip speed.
+    ``taper`` (``kind="xu"``): Xu's sum of ``r_ij / |r_ij|^3`` has no kernel weight, so it
+    jumps whenever a neighbour crosses the support, and a time step study sees those jumps
+    (a discontinuous right-hand side is first order in time whatever the scheme).
+    ``taper=True`` weights each term, and the mean distance ``r0``, by
+    ``(1 - (r / 2h)^2)^2``, which makes the displacement a smooth function of the
+    positions. The taper takes out about half of the sum, so its default ``alpha`` is 0.1
+    (at 0.05 Taylor-Green nx = 50 loses its arrangement by t = 0.2).
     """
 
     name = "shifting"
     dimensions = (2, 3)
 
     def __init__(self, kind="xu", alpha=None, A=None, max_fraction=0.2, correct_velocity=False,
-                 interface="free", speed="max"):
+                 interface="free", speed="max", taper=False):
         self.correct_velocity = check_flag("shifting", "correct_velocity", correct_velocity)
         if kind not in ("xu", "fickian"):
             raise ValueError(f"shifting: kind must be 'xu' or 'fickian', got {kind!r}")
@@ -208,8 +227,13 @@ class Shifting(Plugin):
             raise ValueError("shifting: A is the coefficient of kind='fickian'; kind='xu' takes "
                              "alpha (default 0.05)")
         self.kind = kind
-        self.alpha = check_number("shifting", "alpha", 0.05 if alpha is None else alpha, lo=0.0,
-                                  hi=0.5, lo_open=True)
+        self.taper = check_flag("shifting", "taper", taper)
+        if kind == "fickian" and self.taper:
+            raise ValueError("shifting: taper is an option of kind='xu'; kind='fickian' is a "
+                             "kernel gradient, smooth already")
+        if alpha is None:
+            alpha = 0.1 if self.taper else 0.05
+        self.alpha = check_number("shifting", "alpha", alpha, lo=0.0, hi=0.5, lo_open=True)
         self.A = check_number("shifting", "A", 2.0 if A is None else A, lo=0.0, hi=10.0,
                               lo_open=True)
         self.max_fraction = check_number("shifting", "max_fraction", max_fraction, lo=0.0,
@@ -235,6 +259,8 @@ class Shifting(Plugin):
         if self.speed != "max":
             # only when set: a history written before the option restarts with the default
             out["speed"] = self.speed
+        if self.taper:
+            out["taper"] = True
         return out
 
     @hookimpl
@@ -273,4 +299,5 @@ class Shifting(Plugin):
             if vmax == 0.0:
                 return
             self._coef.fill(self.alpha * vmax * dt)
-        shift_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, self._coef, cap, dr)
+        rc = 2.0 * state.h if self.taper else 0.0
+        shift_kernel(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, self._coef, cap, rc, dr)

@@ -304,9 +304,55 @@ def test_relative_speed_shifting_is_the_same_in_every_frame():
     assert Shifting(speed="relative").params()["speed"] == "relative"
 
 
+def test_the_tapered_xu_law_does_not_jump_when_a_neighbour_crosses_the_support():
+    """``Shifting(taper=True)``: a particle with six neighbours inside the support and one
+    just inside or just outside it (r = 2h (1 -+ 1e-6)). Xu's sum as printed jumps by that
+    neighbour's whole term (and its share of the mean distance); the tapered one by a
+    weight of order 1e-12. On a jittered lattice the tapered displacements point the way
+    Xu's do, and its default alpha is 0.1 (named in the history only when set)."""
+    from sphframe.pairs import NO_Z
+    from sphframe.plugins import Periodic, Shifting
+    from sphframe.plugins.shifting import shift_kernel
+
+    rng = np.random.default_rng(3)
+    h = 1.6
+    rc = 2.0 * h
+    inner = rng.uniform(-0.55, 0.55, (6, 2)) * rc
+
+    def shift(edge, taper):
+        # the pair list holds the neighbours within the support only
+        sep = np.vstack([inner, [[edge * rc, 0.0]]]) if edge < 1.0 else inner
+        dr = np.zeros((1, 2))
+        shift_kernel(np.array([0, len(sep)]), np.arange(len(sep), dtype=np.uint32),
+                     sep[:, 0].copy(), sep[:, 1].copy(), NO_Z, np.array([0.01]), 1e9,
+                     rc if taper else 0.0, dr)
+        return dr[0]
+
+    for taper, small in ((False, False), (True, True)):
+        a, b = shift(1.0 - 1e-6, taper), shift(1.0 + 1e-6, taper)
+        jump = np.linalg.norm(a - b) / np.linalg.norm(a)
+        assert (jump < 1e-9) if small else (jump > 1e-2), (taper, jump)
+
+    def lattice(**kw):
+        sc = Scene(domain=Box(1.0, 1.0), dx=1 / 20, fluids=[Fluid("a", rho=1.0, mu=0.1)],
+                   physics=["viscosity"], boundaries=[Periodic("x", "y")],
+                   shifting=Shifting(**kw))
+        return _jittered_shifts(sc, lambda x: np.tile([1.0, 0.0], (len(x), 1)), seed=5)[0]
+
+    xu, tapered = lattice(), lattice(taper=True)
+    cos = (xu * tapered).sum(axis=1) / (np.linalg.norm(xu, axis=1)
+                                        * np.linalg.norm(tapered, axis=1))
+    assert np.median(cos) > 0.9, np.median(cos)
+    assert Shifting(taper=True).alpha == 0.1 and Shifting().alpha == 0.05
+    assert "taper" not in Shifting().params()
+    assert Shifting(taper=True).params()["taper"] is True
+
+
 @pytest.mark.parametrize("kw, needle", [
     ({"speed": "fast"}, r"speed must be one of \['max', 'relative'\]"),
     ({"kind": "fickian", "speed": "relative"}, "speed is an option of kind='xu'"),
+    ({"kind": "fickian", "taper": True}, "taper is an option of kind='xu'"),
+    ({"taper": "yes"}, "taper must be True or False"),
 ])
 def test_shifting_speed_is_checked(kw, needle):
     from sphframe.plugins import Shifting
