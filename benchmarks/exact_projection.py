@@ -36,10 +36,13 @@ Taylor-Green only. It is a measurement, not a scheme of sphframe's.
 
 Order study (default): Taylor-Green, ``--nx`` (20), to ``--t-end`` (0.05) with fixed steps
 ``--dts`` (0.005 ... 0.000625) against ``--ref`` (0.000078125), shifting off unless
-``--shifting``; for ``ipc2`` and the exact projection, the velocity L1 difference to the
+``--shifting xu`` (Xu et al. 2009, the case's default), ``xu-taper`` (Xu's law tapered
+smoothly to zero at the support: ``Shifting(taper=True)``) or ``fickian`` (Lind et al. 2012);
+for ``ipc2`` and the exact projection, the velocity L1 difference to the
 scheme's own reference, particle by particle, the orders between consecutive steps, and
 the mean |D v| / |D v*| the projection left (the last step of the finest run).
-``--long``: both schemes at ``--dt`` to t = 0.5 with shifting; the L1 error of |v|
+``--long``: both schemes at ``--dt`` to t = 0.5 with shifting (Xu's unless ``--shifting
+fickian``); the L1 error of |v|
 against the exact vortex (PySPH's measure) and the pressure range at t = 0.1 ... 0.5.
 """
 
@@ -54,6 +57,9 @@ import types
 import numpy as np
 
 MAX_PARTICLES = 3600
+#: the shifting laws of ``--shifting``: Xu's as printed, Xu's tapered at the support
+#: (smooth in the positions), Lind's Fickian law
+SHIFTING = {"xu": {}, "xu-taper": {"taper": True}, "fickian": {"kind": "fickian"}}
 NAME = "ipc2-exact"
 PAIRS = ("consistent", "adjoint")
 
@@ -134,7 +140,8 @@ def _scheme_class():
             if sc.dim != 2 or len(sc.fluids) != 1 or not periodic:
                 raise ValueError(f"{NAME}: a doubly periodic single-phase 2D scene only")
             super().attach(model)
-            if self.state.n_fluid > MAX_PARTICLES:
+            sparse = self.coarse and self.solver == "lsqr" and self.pair == "consistent"
+            if self.state.n_fluid > MAX_PARTICLES and not sparse:
                 raise ValueError(f"{NAME}: at most {MAX_PARTICLES} particles (a dense "
                                  f"solve a step), got {self.state.n_fluid}")
             self.leftover = float("nan")
@@ -169,8 +176,10 @@ def _scheme_class():
                     left = right = modes
             else:
                 self._d = dx, dy = gradient_matrices(st, nb, np.ones(nb.n_pairs))
-                k = (dx @ gx + dy @ gy).toarray()
                 rhs = corrected_divergence(dx, dy, v) / tau
+                if self.coarse and self.solver == "lsqr":
+                    return self._sparse_coarse(st, gx, gy, dx, dy, rhs, inv_acc, sw)
+                k = (dx @ gx + dy @ gy).toarray()
                 if not self.coarse:
                     left, sigma, right_t = np.linalg.svd(k)
                     right = right_t.T
@@ -214,6 +223,27 @@ def _scheme_class():
             self._acc_bal[:] = 0.0
             sw.lap("ppe_solve")
             return sp.csr_matrix(k), inv_acc
+
+        def _sparse_coarse(self, st, gx, gy, dx, dy, rhs, inv_acc, sw):
+            """The coarse least squares of the consistent pair by LSQR with sparse
+            operators only: ``K P = D_x (G_x P) + D_y (G_y P)`` is formed without ``K``,
+            so the cost per step is linear in the particles (no particle limit)."""
+            import scipy.sparse as sp
+
+            nf = st.n_fluid
+            interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
+            kp = (dx @ (gx @ interp) + dy @ (gy @ interp)).tocsr()
+            q = self._lsqr(kp, rhs)
+            p = interp @ q
+            st.p[:nf] = p - p.mean()
+            self._p_hist = None
+            resid = rhs - kp @ q
+            self.optimality = float(np.linalg.norm(kp.T @ resid)
+                                    / np.linalg.norm(kp.T @ rhs))
+            self._div_before = float(np.abs(self.divergence(st.v[:nf])).mean())
+            self._acc_bal[:] = 0.0
+            sw.lap("ppe_solve")
+            return sp.csr_matrix(kp), inv_acc
 
         def _lsqr(self, kp, rhs):
             """LSQR on ``K P M^-1`` (``M``: the coarse grid's periodic 5-point Laplacian,
@@ -272,9 +302,13 @@ def register(cut, history_cut, pair="consistent", coarse=0, solver="dense"):
 
 
 def _sim(scheme, nx, dt, shifting):
+    """Taylor-Green at the fixed step ``dt``; ``shifting``: None (off), or a key of
+    :data:`SHIFTING`."""
     from sphframe import Simulation, cases
+    from sphframe.plugins import Shifting
 
-    sc = cases.get("taylor-green").scene(nx, shifting=shifting)
+    law = Shifting(**SHIFTING[shifting]) if shifting else False
+    sc = cases.get("taylor-green").scene(nx, shifting=law)
     sc.dt_fixed = dt
     return Simulation(sc, threads=1, scheme=scheme)
 
@@ -313,11 +347,11 @@ def order_study(scheme, nx, t_end, dts, ref, shifting):
             "wall_s": round(time.perf_counter() - t0, 1)}
 
 
-def long_run(scheme, nx, dt):
+def long_run(scheme, nx, dt, shifting="xu"):
     from sphframe.cases.taylor_green import tg_velocity
 
     t0 = time.perf_counter()
-    sim = _sim(scheme, nx, dt, True)
+    sim = _sim(scheme, nx, dt, shifting)
     st = sim.state
     nf = st.n_fluid
     rows = []
@@ -328,7 +362,8 @@ def long_run(scheme, nx, dt):
         err = np.mean(np.abs(speed - exact)) / np.mean(exact)
         rows.append({"t": t, "l1_error": float(f"{err:.4g}"),
                      "pressure_range": float(f"{np.ptp(st.p[:nf]):.4g}")})
-    return {"scheme": scheme, "nx": nx, "dt": dt, "steps": st.step, "records": rows,
+    return {"scheme": scheme, "nx": nx, "dt": dt, "shifting": shifting, "steps": st.step,
+            "records": rows,
             "lsqr_iterations": _iterations(sim),
             "wall_s": round(time.perf_counter() - t0, 1)}
 
@@ -347,7 +382,9 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=0.05)
     p.add_argument("--dts", type=float, nargs="+", default=[0.005, 0.0025, 0.00125, 0.000625])
     p.add_argument("--ref", type=float, default=0.000078125)
-    p.add_argument("--shifting", action="store_true", help="shifting on in the order study")
+    p.add_argument("--shifting", choices=tuple(SHIFTING), default=None,
+                   help="shifting in the order study (default off) and its law in --long "
+                        "(default xu)")
     p.add_argument("--cut", type=float, default=1e-2,
                    help="keep the modes of K above this fraction of its largest one")
     p.add_argument("--history-cut", type=float, default=None,
@@ -362,9 +399,13 @@ def main(argv=None):
     p.add_argument("--dt", type=float, default=0.005, help="the step of --long (s)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
     a = p.parse_args(argv)
-    if not 8 <= a.nx <= 60:
-        raise SystemExit(f"exact_projection: --nx = {a.nx} is out of range [8, 60] "
-                         f"(at most {MAX_PARTICLES} particles: a dense solve a step)")
+    sparse = a.solver == "lsqr" and a.pair == "consistent" and a.coarse > 0
+    top = 200 if sparse else 60
+    if not 8 <= a.nx <= top:
+        why = ("sparse LSQR" if sparse
+               else f"at most {MAX_PARTICLES} particles: a dense solve a step")
+        raise SystemExit(f"exact_projection: --nx = {a.nx} is out of range [8, {top}] "
+                         f"({why})")
     if not 0 <= a.coarse <= 4:
         raise SystemExit(f"exact_projection: --coarse = {a.coarse} is out of range [0, 4]")
     _positive("--cut", a.cut, 1.0)
@@ -382,7 +423,7 @@ def main(argv=None):
         raise SystemExit("exact_projection: --solver lsqr needs --coarse > 0")
     register(a.cut, a.history_cut, a.pair, a.coarse, a.solver)
     for scheme in ("ipc2", NAME):
-        row = (long_run(scheme, a.nx, a.dt) if a.long
+        row = (long_run(scheme, a.nx, a.dt, a.shifting or "xu") if a.long
                else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
         if scheme == NAME:
             row.update(pair=a.pair, coarse=a.coarse, solver=a.solver, cut=a.cut,

@@ -262,6 +262,7 @@ def test_projection_stability_finds_the_mode_the_cap_removes():
     (["--dts", "0.001", "--ref", "0.001"], "--ref = 0.001 must be below every --dts"),
     (["--coarse", "5"], "--coarse = 5 is out of range [0, 4]"),
     (["--solver", "lsqr", "--coarse", "0"], "--solver lsqr needs --coarse > 0"),
+    (["--solver", "lsqr", "--nx", "250"], "--nx = 250 is out of range [8, 200] (sparse LSQR)"),
 ])
 def test_exact_projection_rejects_bad_options_before_running(args, needle):
     with pytest.raises(SystemExit, match=needle.replace("(", r"\(").replace(")", r"\)")
@@ -347,3 +348,27 @@ def test_the_exact_projection_on_a_coarse_pressure_grid_is_a_least_squares_solve
     mod.register(1e-2, None, "consistent", 5)
     with pytest.raises(ValueError, match="must divide the box"):
         mod._sim(mod.NAME, 12, 0.004, False)
+
+
+def test_the_exact_projection_is_second_order_with_a_smooth_shifting_law_only():
+    """benchmarks/exact_projection.py, the coarse LSQR projection, Taylor-Green nx = 12 with
+    shifting, t = 0.05, dt = 0.005 / 0.0025 / 0.00125 against 0.0003125. Xu's law as
+    printed sums r/|r|^3 with no kernel weight, so it jumps whenever a neighbour crosses the
+    support: the study reads orders 0.8-1.1 (nx = 12 and 20; the shifting cap is never
+    reached, it reads the same without it). Tapered to zero at the support
+    (``Shifting(taper=True)``) it reads 1.99-2.01 at nx = 12 (against 0.00015625) and 20."""
+    import numpy as np
+
+    mod = _bench("exact_projection")
+    mod.register(1e-2, None, "consistent", 2, "lsqr")
+    dts, ref, orders = [0.005, 0.0025, 0.00125], 0.0003125, {}
+    for law in ("xu-taper", "xu"):
+        runs = []
+        for dt in [ref, *dts]:
+            sim = mod._sim(mod.NAME, 12, dt, law)
+            mod._advance(sim, 0.05)
+            runs.append(sim.state.fluid_by_id("v"))
+        d = [mod.l1(v, runs[0]) for v in runs[1:]]
+        orders[law] = [float(np.log2(d[k] / d[k + 1])) for k in range(len(d) - 1)]
+    assert min(orders["xu-taper"]) > 1.8, orders
+    assert max(orders["xu"]) < 1.4, orders
