@@ -92,6 +92,13 @@ def shift_kernel(offsets, j, rx, ry, rz, coef, cap, rc, dr):
         sx *= coef[i] * r0 * r0
         sy *= coef[i] * r0 * r0
         sz *= coef[i] * r0 * r0
+        if taper:
+            # a smooth cap: dr / sqrt(1 + (|dr| / cap)^2), below the cap everywhere and
+            # within 0.5 % of dr up to a tenth of it (a hard cap is a switch in time)
+            s = 1.0 / np.sqrt(1.0 + (sx * sx + sy * sy + sz * sz) / (cap * cap))
+            sx *= s
+            sy *= s
+            sz *= s
         _add_capped(dr, i, sx, sy, sz, cap)
 
 
@@ -206,9 +213,12 @@ class Shifting(Plugin):
     jumps whenever a neighbour crosses the support, and a time step study sees those jumps
     (a discontinuous right-hand side is first order in time whatever the scheme).
     ``taper=True`` weights each term, and the mean distance ``r0``, by
-    ``(1 - (r / 2h)^2)^2``, which makes the displacement a smooth function of the
-    positions. The taper takes out about half of the sum, so its default ``alpha`` is 0.1
-    (at 0.05 Taylor-Green nx = 50 loses its arrangement by t = 0.2).
+    ``(1 - (r / 2h)^2)^2``, and caps the displacement smoothly
+    (``dr / sqrt(1 + (|dr| / cap)^2)``), which makes it a smooth function of the
+    positions (:attr:`smooth_displacement`; ``ipc2`` then advances it by plain
+    Adams-Bashforth, without its reversal limiter, a switch). The taper takes out about
+    half of the sum, so its default ``alpha`` is 0.1 (at 0.05 Taylor-Green nx = 50 loses
+    its arrangement by t = 0.2).
     """
 
     name = "shifting"
@@ -251,6 +261,14 @@ class Shifting(Plugin):
         self._coef = None               # per-particle alpha U dt, made once
         self._grad_v = None             # buffers of the velocity correction, made once
         self.requires = ("correction_all",) if self.correct_velocity else ()
+
+    @property
+    def smooth_displacement(self) -> bool:
+        """Whether the displacement is a smooth function of the positions and velocities
+        (no jump when a neighbour crosses the support, no hard cap): ``taper=True`` on
+        the whole fluid (``interface="free"``). A scheme may then extrapolate it in time
+        without limiting."""
+        return self.taper and self.interface == "free" and not self.correct_velocity
 
     def params(self):
         out = {"kind": self.kind, "max_fraction": self.max_fraction,

@@ -339,6 +339,21 @@ def test_the_tapered_xu_law_does_not_jump_when_a_neighbour_crosses_the_support()
                    shifting=Shifting(**kw))
         return _jittered_shifts(sc, lambda x: np.tile([1.0, 0.0], (len(x), 1)), seed=5)[0]
 
+    # the tapered law's cap is smooth: below the cap always, and nearly nothing below it
+    sep = inner.copy()
+    for coef, near in ((1e-6, True), (1e3, False)):
+        dr = np.zeros((1, 2))
+        shift_kernel(np.array([0, len(sep)]), np.arange(len(sep), dtype=np.uint32),
+                     sep[:, 0].copy(), sep[:, 1].copy(), NO_Z, np.array([coef]), 0.2, rc, dr)
+        free = np.zeros((1, 2))
+        shift_kernel(np.array([0, len(sep)]), np.arange(len(sep), dtype=np.uint32),
+                     sep[:, 0].copy(), sep[:, 1].copy(), NO_Z, np.array([coef]), 1e30, rc,
+                     free)
+        m = np.linalg.norm(dr)
+        assert m < 0.2 and (abs(m / np.linalg.norm(free) - 1.0) < 1e-3) == near, (coef, m)
+    assert Shifting(taper=True).smooth_displacement and not Shifting().smooth_displacement
+    assert not Shifting(taper=True, interface="tangential").smooth_displacement
+
     xu, tapered = lattice(), lattice(taper=True)
     cos = (xu * tapered).sum(axis=1) / (np.linalg.norm(xu, axis=1)
                                         * np.linalg.norm(tapered, axis=1))

@@ -170,6 +170,34 @@ def test_temporal_error_of_the_schemes():
     assert all(i < 0.45 * b for i, b in zip(ei, eb)), (ei, eb)
 
 
+def test_ipc2_limits_its_shift_extrapolation_only_for_a_law_that_jumps():
+    """ipc2 advances the shifting displacement by Adams-Bashforth 2 and keeps Euler's
+    where the rate reversed (the limiter, for Xu's law at its cap). The limiter is a
+    switch in time, so with ``Shifting(taper=True)`` (smooth: no jump at the support, a
+    smooth cap) it is off: at nx = 50, t = 0.5, with the exact projection, it alone held
+    the step study at orders 0.4-0.8 (README, shifting that keeps the order)."""
+    from sphframe.plugins import Shifting
+    from sphframe.schemes.ipc2 import ab2_shift
+
+    def shifted(limit):
+        dr = np.array([[0.002, 0.0], [0.002, 0.0]])
+        prev = np.array([[-0.1, 0.0], [0.1, 0.0]])        # the first reversed
+        ab2_shift(dr, 0.01, prev, 0.005, limit)
+        return dr[:, 0], prev[:, 0]
+
+    dr, prev = shifted(True)
+    assert dr[0] == 0.002 and dr[1] == pytest.approx(0.002 + 0.005 * (0.2 - 0.1))
+    np.testing.assert_allclose(prev, 0.2)
+    dr, _ = shifted(False)
+    np.testing.assert_allclose(dr, [0.002 + 0.005 * (0.2 + 0.1), 0.002 + 0.005 * 0.1])
+    limits = {}
+    for name, law in (("xu", Shifting()), ("taper", Shifting(taper=True))):
+        sim = Simulation(cases.get("taylor-green").scene(12, shifting=law), threads=1,
+                         scheme="ipc2")
+        limits[name] = sim.scheme._limit_shift
+    assert limits == {"xu": True, "taper": False}
+
+
 # ---- the paper's pressure equation ----------------------------------------------------
 
 def test_paper_pressure_matrix_is_not_symmetric_and_its_solve_converges():

@@ -93,18 +93,18 @@ FILTER = (0.75, 0.5, -0.25)
 
 
 @nb.njit(cache=True)
-def ab2_shift(dr, dt, u_prev, c):
+def ab2_shift(dr, dt, u_prev, c, limit=True):
     """Shifting displacement ``dr`` (the rate ``u = dr / dt`` at ``x^n``) advanced by
     Adams-Bashforth 2, ``dr += c (u - u_prev)`` with ``c = dt^2 / (2 dt_prev)``, except
-    where the rate reversed its direction since the last step (a particle the shifting
-    pushes back and forth, where the extrapolation would double the swing): there the
-    Euler displacement stays. Leaves ``u`` in ``u_prev``."""
+    (``limit``) where the rate reversed its direction since the last step (a particle the
+    shifting pushes back and forth, where the extrapolation would double the swing):
+    there the Euler displacement stays. Leaves ``u`` in ``u_prev``."""
     dim = dr.shape[1]
     for i in range(dr.shape[0]):
         dot = 0.0
         for k in range(dim):
             dot += dr[i, k] / dt * u_prev[i, k]
-        forward = c > 0.0 and dot > 0.0
+        forward = c > 0.0 and (dot > 0.0 or not limit)
         for k in range(dim):
             u = dr[i, k] / dt
             if forward:
@@ -130,6 +130,12 @@ class IPC2Scheme(BalancedScheme):
         self._pf = np.zeros(self.state.n)
         self._apf = np.zeros((nf, self.state.dim))
         self._kept = None           # (matrix, corrector pair coefficients) of the last solve
+        # the reversal limiter is a switch in time: left out when every displacement is
+        # smooth in the positions (Shifting(taper=True)), where it would cost the order
+        shifters = [model.pm.get_plugin(impl.plugin_name)
+                    for impl in model.hook.sph_displacement.get_hookimpls()]
+        self._limit_shift = not all(getattr(p, "smooth_displacement", False)
+                                    for p in shifters)
 
     def invalidate(self):
         self._kept = None
@@ -173,7 +179,7 @@ class IPC2Scheme(BalancedScheme):
         hook.sph_displacement(state=st, nbrs=nb, dt=dt, dr=dr)
         us_prev = st["shift_velocity"][:nf]
         c = 0.5 * dt * dt / dt_prev if st.step > 0 and dt_prev > 0.0 else 0.0
-        ab2_shift(dr, dt, us_prev, c)
+        ab2_shift(dr, dt, us_prev, c, self._limit_shift)
         sw.lap("predictor")
         # volume relaxation from x^n, with the matrix of x^n
         beta = self.relaxation_fraction(dt, dt)
