@@ -170,32 +170,39 @@ def test_temporal_error_of_the_schemes():
     assert all(i < 0.45 * b for i, b in zip(ei, eb)), (ei, eb)
 
 
-def test_ipc2_limits_its_shift_extrapolation_only_for_a_law_that_jumps():
+def test_ipc2_limits_its_shift_extrapolation_smoothly_for_a_smooth_law():
     """ipc2 advances the shifting displacement by Adams-Bashforth 2 and keeps Euler's
-    where the rate reversed (the limiter, for Xu's law at its cap). The limiter is a
-    switch in time, so with ``Shifting(taper=True)`` (smooth: no jump at the support, a
-    smooth cap) it is off: at nx = 50, t = 0.5, with the exact projection, it alone held
-    the step study at orders 0.4-0.8 (README, shifting that keeps the order)."""
+    where the rate reversed (the limiter: AB2 is stable on a decay for half of Euler's
+    step). That switch costs the order, so with ``Shifting(taper=True)`` (smooth: no jump
+    at the support, a smooth cap) the correction is weighted by ((1 + cos) / 2)^2 instead:
+    nearly 1 for a rate that turns slowly, 0 for a reversed one."""
     from sphframe.plugins import Shifting
     from sphframe.schemes.ipc2 import ab2_shift
 
-    def shifted(limit):
-        dr = np.array([[0.002, 0.0], [0.002, 0.0]])
-        prev = np.array([[-0.1, 0.0], [0.1, 0.0]])        # the first reversed
-        ab2_shift(dr, 0.01, prev, 0.005, limit)
-        return dr[:, 0], prev[:, 0]
+    def shifted(smooth, prev):
+        dr = np.array([[0.002, 0.0], [0.002, 0.0], [0.002, 0.0]])
+        prev = np.array(prev, dtype=float)
+        ab2_shift(dr, 0.01, prev, 0.005, smooth)
+        return dr[:, 0], prev
 
-    dr, prev = shifted(True)
-    assert dr[0] == 0.002 and dr[1] == pytest.approx(0.002 + 0.005 * (0.2 - 0.1))
-    np.testing.assert_allclose(prev, 0.2)
-    dr, _ = shifted(False)
-    np.testing.assert_allclose(dr, [0.002 + 0.005 * (0.2 + 0.1), 0.002 + 0.005 * 0.1])
-    limits = {}
+    rates = [[-0.1, 0.0], [0.1, 0.0], [0.0, 0.1]]     # reversed, ahead, turned by 90 deg
+    dr, prev = shifted(False, rates)
+    assert dr[0] == 0.002 and dr[2] == 0.002
+    assert dr[1] == pytest.approx(0.002 + 0.005 * (0.2 - 0.1))
+    np.testing.assert_allclose(prev, [[0.2, 0.0]] * 3)
+    dr, _ = shifted(True, rates)
+    np.testing.assert_allclose(dr, [0.002, 0.002 + 0.005 * 0.1, 0.002 + 0.25 * 0.005 * 0.2])
+    turned = np.array([[np.cos(1e-3), np.sin(1e-3)]]) * 0.2   # turned by 1e-3: AB2 to 1e-6
+    dr = np.array([[0.002, 0.0]])
+    ab2_shift(dr, 0.01, turned.copy(), 0.005, True)
+    full = 0.002 + 0.005 * (0.2 - turned[0, 0])
+    assert abs(dr[0, 0] - full) < 1e-6 * abs(full - 0.002)
+    smooth = {}
     for name, law in (("xu", Shifting()), ("taper", Shifting(taper=True))):
         sim = Simulation(cases.get("taylor-green").scene(12, shifting=law), threads=1,
                          scheme="ipc2")
-        limits[name] = sim.scheme._limit_shift
-    assert limits == {"xu": True, "taper": False}
+        smooth[name] = sim.scheme._smooth_shift
+    assert smooth == {"xu": False, "taper": True}
 
 
 # ---- the paper's pressure equation ----------------------------------------------------

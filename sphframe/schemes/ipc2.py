@@ -93,22 +93,38 @@ FILTER = (0.75, 0.5, -0.25)
 
 
 @nb.njit(cache=True)
-def ab2_shift(dr, dt, u_prev, c, limit=True):
+def ab2_shift(dr, dt, u_prev, c, smooth=False):
     """Shifting displacement ``dr`` (the rate ``u = dr / dt`` at ``x^n``) advanced by
-    Adams-Bashforth 2, ``dr += c (u - u_prev)`` with ``c = dt^2 / (2 dt_prev)``, except
-    (``limit``) where the rate reversed its direction since the last step (a particle the
-    shifting pushes back and forth, where the extrapolation would double the swing):
-    there the Euler displacement stays. Leaves ``u`` in ``u_prev``."""
+    Adams-Bashforth 2, ``dr += c (u - u_prev)`` with ``c = dt^2 / (2 dt_prev)``, limited
+    where the rate turned since the last step (a particle the shifting pushes back and
+    forth, where the extrapolation would double the swing: AB2 is stable on a decay
+    only for half the step Euler's rule takes). ``smooth=False``: where the rate reversed
+    (``u . u_prev <= 0``) the Euler displacement stays, a switch. ``smooth=True``: the
+    correction is weighted by ``((1 + cos) / 2)^2``, ``cos`` the angle between ``u`` and
+    ``u_prev``; a rate that turns smoothly in time has ``cos = 1 - O(dt^2)``, so the order
+    is kept, and a reversed one gets Euler's rule. Leaves ``u`` in ``u_prev``."""
     dim = dr.shape[1]
     for i in range(dr.shape[0]):
         dot = 0.0
-        for k in range(dim):
-            dot += dr[i, k] / dt * u_prev[i, k]
-        forward = c > 0.0 and (dot > 0.0 or not limit)
+        uu = 0.0
+        pp = 0.0
         for k in range(dim):
             u = dr[i, k] / dt
-            if forward:
-                dr[i, k] += c * (u - u_prev[i, k])
+            dot += u * u_prev[i, k]
+            uu += u * u
+            pp += u_prev[i, k] * u_prev[i, k]
+        if smooth:
+            w = 1.0
+            if uu > 0.0 and pp > 0.0:
+                w = 0.5 * (1.0 + dot / np.sqrt(uu * pp))
+                w *= w
+            w = w if c > 0.0 else 0.0
+        else:
+            w = 1.0 if c > 0.0 and dot > 0.0 else 0.0
+        for k in range(dim):
+            u = dr[i, k] / dt
+            if w > 0.0:
+                dr[i, k] += w * c * (u - u_prev[i, k])
             u_prev[i, k] = u
 
 
@@ -130,12 +146,12 @@ class IPC2Scheme(BalancedScheme):
         self._pf = np.zeros(self.state.n)
         self._apf = np.zeros((nf, self.state.dim))
         self._kept = None           # (matrix, corrector pair coefficients) of the last solve
-        # the reversal limiter is a switch in time: left out when every displacement is
-        # smooth in the positions (Shifting(taper=True)), where it would cost the order
+        # the reversal limiter is a switch in time: made smooth when every displacement is
+        # smooth in the positions (Shifting(taper=True)), where a switch would cost the order
         shifters = [model.pm.get_plugin(impl.plugin_name)
                     for impl in model.hook.sph_displacement.get_hookimpls()]
-        self._limit_shift = not all(getattr(p, "smooth_displacement", False)
-                                    for p in shifters)
+        self._smooth_shift = bool(shifters) and all(
+            getattr(p, "smooth_displacement", False) for p in shifters)
 
     def invalidate(self):
         self._kept = None
@@ -179,7 +195,7 @@ class IPC2Scheme(BalancedScheme):
         hook.sph_displacement(state=st, nbrs=nb, dt=dt, dr=dr)
         us_prev = st["shift_velocity"][:nf]
         c = 0.5 * dt * dt / dt_prev if st.step > 0 and dt_prev > 0.0 else 0.0
-        ab2_shift(dr, dt, us_prev, c, self._limit_shift)
+        ab2_shift(dr, dt, us_prev, c, self._smooth_shift)
         sw.lap("predictor")
         # volume relaxation from x^n, with the matrix of x^n
         beta = self.relaxation_fraction(dt, dt)
