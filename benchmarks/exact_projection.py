@@ -31,8 +31,9 @@ least-squares solution of K P q = D v / tau. The pressure has fewer unknowns tha
 velocity, as in an inf-sup stable mixed method, so the weak modes cannot be excited.
 ``--coarse 0`` puts the pressure at the particles and uses ``--cut``.
 
-The solve is dense: doubly periodic single-phase scenes of at most 3600 particles,
-Taylor-Green only. It is a measurement, not a scheme of sphframe's.
+The solve is dense (at most 3600 particles), except ``--solver lsqr`` with the consistent
+pair and a coarse grid, which uses sparse products only (nx up to 200). Doubly periodic
+single-phase scenes, Taylor-Green only. It is a measurement, not a scheme of sphframe's.
 
 Order study (default): Taylor-Green, ``--nx`` (20), to ``--t-end`` (0.05) with fixed steps
 ``--dts`` (0.005 ... 0.000625) against ``--ref`` (0.000078125), shifting off unless
@@ -167,6 +168,7 @@ def _scheme_class():
             inv_acc = self.acceleration_pairs(nb, self.inverse_density_pairs(nb))
             self._g = gx, gy = gradient_matrices(st, nb, inv_acc)
             v = st.v[:nf]
+            kp = None                   # K P, when formed sparse
             if self.pair == "adjoint":
                 vol = st.vol[:nf]
                 k = (gx.T @ sp.diags(vol) @ gx + gy.T @ sp.diags(vol) @ gy).toarray()
@@ -178,20 +180,25 @@ def _scheme_class():
                 self._d = dx, dy = gradient_matrices(st, nb, np.ones(nb.n_pairs))
                 rhs = corrected_divergence(dx, dy, v) / tau
                 if self.coarse and self.solver == "lsqr":
-                    return self._sparse_coarse(st, gx, gy, dx, dy, rhs, inv_acc, sw)
-                k = (dx @ gx + dy @ gy).toarray()
+                    # sparse products only, K itself never formed: the cost per step is
+                    # linear in the particles (no particle limit)
+                    interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
+                    k = kp = (dx @ (gx @ interp) + dy @ (gy @ interp)).tocsr()
+                else:
+                    k = (dx @ gx + dy @ gy).toarray()
                 if not self.coarse:
                     left, sigma, right_t = np.linalg.svd(k)
                     right = right_t.T
             if self.coarse:
                 # the pressure on a grid of spacing coarse * dx, interpolated bilinearly
                 # to the particles, p = P q: least squares on K P, no cut
-                interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
-                if self.pair == "adjoint":
-                    # the rows of D = -V^-1 G^T V itself (K and D v scaled by 1 / V)
-                    k = k / st.vol[:nf, None]
-                    rhs = rhs / st.vol[:nf]
-                kp = k @ interp.toarray()
+                if kp is None:
+                    interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
+                    if self.pair == "adjoint":
+                        # the rows of D = -V^-1 G^T V itself (K and D v scaled by 1 / V)
+                        k = k / st.vol[:nf, None]
+                        rhs = rhs / st.vol[:nf]
+                    kp = k @ interp.toarray()
                 if self.solver == "lsqr":
                     q = self._lsqr(kp, rhs)
                 else:
@@ -223,27 +230,6 @@ def _scheme_class():
             self._acc_bal[:] = 0.0
             sw.lap("ppe_solve")
             return sp.csr_matrix(k), inv_acc
-
-        def _sparse_coarse(self, st, gx, gy, dx, dy, rhs, inv_acc, sw):
-            """The coarse least squares of the consistent pair by LSQR with sparse
-            operators only: ``K P = D_x (G_x P) + D_y (G_y P)`` is formed without ``K``,
-            so the cost per step is linear in the particles (no particle limit)."""
-            import scipy.sparse as sp
-
-            nf = st.n_fluid
-            interp = bilinear(st.x[:nf], self._grid, self.scene.domain)
-            kp = (dx @ (gx @ interp) + dy @ (gy @ interp)).tocsr()
-            q = self._lsqr(kp, rhs)
-            p = interp @ q
-            st.p[:nf] = p - p.mean()
-            self._p_hist = None
-            resid = rhs - kp @ q
-            self.optimality = float(np.linalg.norm(kp.T @ resid)
-                                    / np.linalg.norm(kp.T @ rhs))
-            self._div_before = float(np.abs(self.divergence(st.v[:nf])).mean())
-            self._acc_bal[:] = 0.0
-            sw.lap("ppe_solve")
-            return sp.csr_matrix(kp), inv_acc
 
         def _lsqr(self, kp, rhs):
             """LSQR on ``K P M^-1`` (``M``: the coarse grid's periodic 5-point Laplacian,
