@@ -6,8 +6,10 @@ Two laws:
   ``dr_i = alpha r0_i^2 |v|max dt sum_j r_ij / |r_ij|^3``, ``alpha = 0.05``, with ``r0_i``
   the mean distance from ``i`` to its neighbours (Xu's definition).
 * ``kind="fickian"`` (Lind et al. 2012): ``dr_i = -A h |v_i| dt grad C_i`` with the
-  concentration gradient ``grad C_i = sum_j V_j grad W_ij`` and ``A = 2``. Stronger where
-  the flow strains the distribution hard (stagnation points of Taylor-Green vortices).
+  concentration gradient ``grad C_i = sum_j V_j grad W_ij`` and ``A = 2``. Smooth in the
+  positions (a kernel gradient), but scaled by the particle's own speed, which vanishes at
+  stagnation points: Taylor-Green nx = 50 loses its arrangement there (``ipc2``'s L1 error
+  761 % at t = 0.2 with A = 2, 1.3 % at t = 0.5 with A = 10, against Xu's 0.37 %).
 
 Both sum over all neighbours, walls included, which keeps particles off walls. A
 displacement is capped at ``max_fraction * dx`` so a disordered start cannot throw
