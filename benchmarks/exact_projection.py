@@ -60,7 +60,9 @@ import numpy as np
 MAX_PARTICLES = 3600
 #: the shifting laws of ``--shifting``: Xu's as printed, Xu's tapered at the support
 #: (smooth in the positions), Lind's Fickian law
-SHIFTING = {"xu": {}, "xu-taper": {"taper": True}, "fickian": {"kind": "fickian"}}
+SHIFTING = {"xu": {}, "xu-taper": {"taper": True},
+            "xu-taper-nocap": {"taper": True, "max_fraction": 1.0},
+            "fickian": {"kind": "fickian"}}
 NAME = "ipc2-exact"
 PAIRS = ("consistent", "adjoint")
 
@@ -267,20 +269,29 @@ def _scheme_class():
     return ExactIPC2
 
 
-def register(cut, history_cut, pair="consistent", coarse=0, solver="dense"):
+def register(cut, history_cut, pair="consistent", coarse=0, solver="dense",
+             shift_limiter="auto"):
     """Make the exact projection's scheme known to ``Simulation(scheme=...)`` under
     :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``), its cuts and its
     pressure grid (``coarse`` > 0: spacing ``coarse * dx``; 0: at the particles) and the
-    coarse solve (``"dense"`` or ``"lsqr"``)."""
+    coarse solve (``"dense"`` or ``"lsqr"``); ``shift_limiter``: the limiter of its
+    shift's Adams-Bashforth correction (``"auto"`` or one of
+    ``sphframe.schemes.ipc2.SHIFT_LIMITERS``; plain ipc2 keeps ``"auto"``)."""
     from sphframe import schemes
 
     if pair not in PAIRS:
         raise ValueError(f"register: pair must be one of {PAIRS}, got {pair!r}")
     if solver not in ("dense", "lsqr"):
         raise ValueError(f"register: solver must be 'dense' or 'lsqr', got {solver!r}")
+    from sphframe.schemes.ipc2 import SHIFT_LIMITERS
+
+    if shift_limiter not in ("auto", *SHIFT_LIMITERS):
+        raise ValueError(f"register: shift_limiter must be 'auto' or one of "
+                         f"{SHIFT_LIMITERS}, got {shift_limiter!r}")
     cls = _scheme_class()
     cls.cut, cls.history_cut, cls.pair, cls.coarse = cut, history_cut, pair, coarse
     cls.solver = solver
+    cls.shift_limiter = shift_limiter
     mod = types.ModuleType("_sphframe_exact_projection")
     mod.ExactIPC2 = cls
     sys.modules[mod.__name__] = mod
@@ -381,6 +392,11 @@ def main(argv=None):
     p.add_argument("--solver", choices=("dense", "lsqr"), default="dense",
                    help="the coarse least squares: dense, or LSQR preconditioned by the "
                         "coarse grid's Laplacian (FFT)")
+    p.add_argument("--shift-limiter", choices=("auto", "switch", "smooth", "none"),
+                   default="auto",
+                   help="the exact projection's limiter of its AB2 shift (auto: smooth for "
+                        "a smooth shifting law, else the switch; none: plain AB2, for step "
+                        "studies only)")
     p.add_argument("--long", action="store_true", help="to t = 0.5 with shifting at --dt")
     p.add_argument("--dt", type=float, default=0.005, help="the step of --long (s)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
@@ -407,13 +423,13 @@ def main(argv=None):
                          f"--dts ({min(a.dts)})")
     if a.solver == "lsqr" and a.coarse == 0:
         raise SystemExit("exact_projection: --solver lsqr needs --coarse > 0")
-    register(a.cut, a.history_cut, a.pair, a.coarse, a.solver)
+    register(a.cut, a.history_cut, a.pair, a.coarse, a.solver, a.shift_limiter)
     for scheme in ("ipc2", NAME):
         row = (long_run(scheme, a.nx, a.dt, a.shifting or "xu") if a.long
                else order_study(scheme, a.nx, a.t_end, a.dts, a.ref, a.shifting))
         if scheme == NAME:
             row.update(pair=a.pair, coarse=a.coarse, solver=a.solver, cut=a.cut,
-                       history_cut=a.history_cut)
+                       history_cut=a.history_cut, shift_limiter=a.shift_limiter)
         print(json.dumps(row), flush=True)
         if not a.json:
             if a.long:

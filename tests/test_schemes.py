@@ -182,7 +182,7 @@ def test_ipc2_limits_its_shift_extrapolation_smoothly_for_a_smooth_law():
     def shifted(smooth, prev):
         dr = np.array([[0.002, 0.0], [0.002, 0.0], [0.002, 0.0]])
         prev = np.array(prev, dtype=float)
-        ab2_shift(dr, 0.01, prev, 0.005, smooth)
+        ab2_shift(dr, 0.01, prev, 0.005, 1 if smooth else 0)
         return dr[:, 0], prev
 
     rates = [[-0.1, 0.0], [0.1, 0.0], [0.0, 0.1]]     # reversed, ahead, turned by 90 deg
@@ -194,15 +194,18 @@ def test_ipc2_limits_its_shift_extrapolation_smoothly_for_a_smooth_law():
     np.testing.assert_allclose(dr, [0.002, 0.002 + 0.005 * 0.1, 0.002 + 0.25 * 0.005 * 0.2])
     turned = np.array([[np.cos(1e-3), np.sin(1e-3)]]) * 0.2   # turned by 1e-3: AB2 to 1e-6
     dr = np.array([[0.002, 0.0]])
-    ab2_shift(dr, 0.01, turned.copy(), 0.005, True)
+    ab2_shift(dr, 0.01, turned.copy(), 0.005, 1)
     full = 0.002 + 0.005 * (0.2 - turned[0, 0])
     assert abs(dr[0, 0] - full) < 1e-6 * abs(full - 0.002)
-    smooth = {}
+    dr = np.array([[0.002, 0.0]])
+    ab2_shift(dr, 0.01, np.array([[-0.1, 0.0]]), 0.005, 2)       # plain AB2: no limit
+    assert dr[0, 0] == pytest.approx(0.002 + 0.005 * 0.3)
+    modes = {}
     for name, law in (("xu", Shifting()), ("taper", Shifting(taper=True))):
         sim = Simulation(cases.get("taylor-green").scene(12, shifting=law), threads=1,
                          scheme="ipc2")
-        smooth[name] = sim.scheme._smooth_shift
-    assert smooth == {"xu": False, "taper": True}
+        modes[name] = sim.scheme._shift_mode
+    assert modes == {"xu": 0, "taper": 1}
 
 
 # ---- the paper's pressure equation ----------------------------------------------------

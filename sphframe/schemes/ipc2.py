@@ -87,22 +87,26 @@ PRESSURE_1 = FieldSpec("pressure_1", (), units="Pa", saved=True, owner="ipc2",
 PRESSURE_2 = FieldSpec("pressure_2", (), units="Pa", saved=True, owner="ipc2",
                        long_name="pressure two steps back")
 
+#: the limiters of the shift's Adams-Bashforth correction (see :func:`ab2_shift`)
+SHIFT_LIMITERS = ("switch", "smooth", "none")
+
 #: weights of the pressure filter on (p^n, p^{n-1}, p^{n-2}): they sum to one, cancel a
 #: period-2 oscillation and are exact for a pressure linear in time
 FILTER = (0.75, 0.5, -0.25)
 
 
 @nb.njit(cache=True)
-def ab2_shift(dr, dt, u_prev, c, smooth=False):
+def ab2_shift(dr, dt, u_prev, c, mode=0):
     """Shifting displacement ``dr`` (the rate ``u = dr / dt`` at ``x^n``) advanced by
     Adams-Bashforth 2, ``dr += c (u - u_prev)`` with ``c = dt^2 / (2 dt_prev)``, limited
     where the rate turned since the last step (a particle the shifting pushes back and
     forth, where the extrapolation would double the swing: AB2 is stable on a decay
-    only for half the step Euler's rule takes). ``smooth=False``: where the rate reversed
-    (``u . u_prev <= 0``) the Euler displacement stays, a switch. ``smooth=True``: the
-    correction is weighted by ``((1 + cos) / 2)^2``, ``cos`` the angle between ``u`` and
-    ``u_prev``; a rate that turns smoothly in time has ``cos = 1 - O(dt^2)``, so the order
-    is kept, and a reversed one gets Euler's rule. Leaves ``u`` in ``u_prev``."""
+    only for half the step Euler's rule takes). ``mode`` 0 (:data:`SHIFT_LIMITERS`
+    ``"switch"``): where the rate reversed (``u . u_prev <= 0``) the Euler displacement
+    stays. 1 (``"smooth"``): the correction is weighted by ``((1 + cos) / 2)^2``, ``cos`` the
+    angle between ``u`` and ``u_prev``; a rate that turns smoothly in time has
+    ``cos = 1 - O(dt^2)``, and a reversed one gets Euler's rule. 2 (``"none"``): plain AB2.
+    Leaves ``u`` in ``u_prev``."""
     dim = dr.shape[1]
     for i in range(dr.shape[0]):
         dot = 0.0
@@ -113,7 +117,9 @@ def ab2_shift(dr, dt, u_prev, c, smooth=False):
             dot += u * u_prev[i, k]
             uu += u * u
             pp += u_prev[i, k] * u_prev[i, k]
-        if smooth:
+        if mode == 2:
+            w = 1.0 if c > 0.0 else 0.0
+        elif mode == 1:
             w = 1.0
             if uu > 0.0 and pp > 0.0:
                 w = 0.5 * (1.0 + dot / np.sqrt(uu * pp))
@@ -134,6 +140,10 @@ class IPC2Scheme(BalancedScheme):
     name = "ipc2"
     description = ("kick-drift-kick projection (trapezoidal velocity, midpoint drift, "
                    "filtered pressure): one geometry and one pressure solve per step")
+    #: the shift's AB2 limiter: "auto" (a smooth one when every displacement plugin is
+    #: smooth, else the switch), or one of :data:`SHIFT_LIMITERS`; a subclass sets it
+    #: (``benchmarks/exact_projection.py --shift-limiter``), "none" only for step studies
+    shift_limiter = "auto"
 
     def fields(self, scene):
         return [TOTAL_ACCELERATION, SHIFT_VELOCITY, PRESSURE_1, PRESSURE_2,
@@ -150,8 +160,12 @@ class IPC2Scheme(BalancedScheme):
         # smooth in the positions (Shifting(taper=True)), where a switch would cost the order
         shifters = [model.pm.get_plugin(impl.plugin_name)
                     for impl in model.hook.sph_displacement.get_hookimpls()]
-        self._smooth_shift = bool(shifters) and all(
-            getattr(p, "smooth_displacement", False) for p in shifters)
+        smooth = bool(shifters) and all(getattr(p, "smooth_displacement", False)
+                                        for p in shifters)
+        limiter = self.shift_limiter
+        if limiter == "auto":
+            limiter = "smooth" if smooth else "switch"
+        self._shift_mode = SHIFT_LIMITERS.index(limiter)
 
     def invalidate(self):
         self._kept = None
@@ -195,7 +209,7 @@ class IPC2Scheme(BalancedScheme):
         hook.sph_displacement(state=st, nbrs=nb, dt=dt, dr=dr)
         us_prev = st["shift_velocity"][:nf]
         c = 0.5 * dt * dt / dt_prev if st.step > 0 and dt_prev > 0.0 else 0.0
-        ab2_shift(dr, dt, us_prev, c, self._smooth_shift)
+        ab2_shift(dr, dt, us_prev, c, self._shift_mode)
         sw.lap("predictor")
         # volume relaxation from x^n, with the matrix of x^n
         beta = self.relaxation_fraction(dt, dt)
