@@ -217,10 +217,12 @@ class Shifting(Plugin):
     ``taper=True`` weights each term, and the mean distance ``r0``, by
     ``(1 - (r / 2h)^2)^2``, and caps the displacement smoothly
     (``dr / sqrt(1 + (|dr| / cap)^2)``), which makes it a smooth function of the
-    positions (:attr:`smooth_displacement`; ``ipc2`` then advances it by plain
-    Adams-Bashforth, without its reversal limiter, a switch). The taper takes out about
-    half of the sum, so its default ``alpha`` is 0.1 (at 0.05 Taylor-Green nx = 50 loses
-    its arrangement by t = 0.2).
+    positions (:attr:`smooth_displacement`; ``ipc2`` then weights its Adams-Bashforth
+    correction by the turn of the shift instead of switching it off where the shift
+    reversed). The taper removes the outer neighbours' terms and weakens the law, so its
+    default ``alpha`` is 0.1 (at 0.05 Taylor-Green nx = 50 loses its arrangement by
+    t = 0.2). It is meant for time-step studies; Xu's law as printed stays the default
+    (README, "Shifting that keeps the order").
     """
 
     name = "shifting"
