@@ -151,10 +151,17 @@ def _scheme_class():
             self.lsqr_iterations = []
             if self.coarse:
                 cells = sc.domain.size[0] / (self.coarse * sc.dx)
-                self._grid = int(round(cells))
-                if abs(cells - self._grid) > 1e-9 or self._grid < 4:
+                self._grid = n = int(round(cells))
+                if abs(cells - n) > 1e-9 or n < 4:
                     raise ValueError(f"{NAME}: coarse = {self.coarse} must divide the box "
                                      f"into at least 4 cells of coarse * dx")
+                # the symbol of the coarse grid's periodic 5-point Laplacian (LSQR's
+                # preconditioner), its mean mode set to 1 (dropped in the solve)
+                h = sc.domain.size[0] / n
+                k = 2.0 * np.pi * np.fft.fftfreq(n, d=h)
+                self._symbol = -(4.0 / h**2) * (np.sin(k[:, None] * h / 2) ** 2
+                                                + np.sin(k[None, :] * h / 2) ** 2)
+                self._symbol[0, 0] = 1.0
 
         def divergence(self, v):
             """``D v`` of the pair, at the operators of the last solve."""
@@ -239,12 +246,7 @@ def _scheme_class():
             :attr:`lsqr_iterations`."""
             import scipy.sparse.linalg as sla
 
-            n = self._grid
-            h = self.scene.domain.size[0] / n
-            k = 2.0 * np.pi * np.fft.fftfreq(n, d=h)
-            sym = -(4.0 / h**2) * (np.sin(k[:, None] * h / 2) ** 2
-                                   + np.sin(k[None, :] * h / 2) ** 2)
-            sym[0, 0] = 1.0
+            n, sym = self._grid, self._symbol
 
             def minv(y):            # symmetric: its own transpose
                 f = np.fft.fft2(y.reshape(n, n)) / sym
@@ -392,7 +394,9 @@ def main(argv=None):
     p.add_argument("--solver", choices=("dense", "lsqr"), default="dense",
                    help="the coarse least squares: dense, or LSQR preconditioned by the "
                         "coarse grid's Laplacian (FFT)")
-    p.add_argument("--shift-limiter", choices=("auto", "switch", "smooth", "none"),
+    from sphframe.schemes.ipc2 import SHIFT_LIMITERS
+
+    p.add_argument("--shift-limiter", choices=("auto", *SHIFT_LIMITERS),
                    default="auto",
                    help="the exact projection's limiter of its AB2 shift (auto: smooth for "
                         "a smooth shifting law, else the switch; none: plain AB2, for step "

@@ -137,7 +137,13 @@ def sph_dt_limit(state, nbrs):
 
 @hookspec
 def sph_displacement(state, nbrs, dt, dr):
-    """Add a non-advective displacement (particle shifting, eq. 18) into ``dr``."""
+    """Add a non-advective displacement (particle shifting, eq. 18) into ``dr``.
+
+    A plugin whose displacement is a smooth function of the positions and velocities (no
+    jump when a neighbour enters the support, no hard cap) says so with an attribute
+    ``smooth_displacement = True``; ``ipc2`` then limits its Adams-Bashforth extrapolation
+    of the displacement smoothly instead of by a switch (see ``Shifting(taper=True)``).
+    Without the attribute a displacement is taken as non-smooth."""
 
 
 @hookspec

@@ -316,6 +316,8 @@ def test_the_exact_projection_is_exact_in_the_modes_it_keeps(pair):
         Simulation(cases.get("couette").scene(10), scheme=mod.NAME)
     with pytest.raises(ValueError, match="pair must be one of"):
         mod.register(1e-2, None, "staggered")
+    with pytest.raises(ValueError, match="shift_limiter must be 'auto' or one of"):
+        mod.register(1e-2, None, shift_limiter="off")
 
 
 def test_the_exact_projection_on_a_coarse_pressure_grid_is_a_least_squares_solve():
@@ -354,9 +356,10 @@ def test_the_exact_projection_is_second_order_with_a_smooth_shifting_law_only():
     """benchmarks/exact_projection.py, the coarse LSQR projection, Taylor-Green nx = 12 with
     shifting, t = 0.05, dt = 0.005 / 0.0025 / 0.00125 against 0.0003125. Xu's law as
     printed sums r/|r|^3 with no kernel weight, so it jumps whenever a neighbour crosses the
-    support: the study reads orders 0.8-1.1 (nx = 12 and 20; the shifting cap is never
-    reached, it reads the same without it). Tapered to zero at the support
-    (``Shifting(taper=True)``) it reads 1.99-2.01 at nx = 12 (against 0.00015625) and 20."""
+    support: the study reads orders 0.79 / 1.07 at nx = 12 and 0.61 / 1.21 / 0.96 at
+    nx = 20 (the shifting cap is never reached: the same digits without it). Tapered to
+    zero at the support (``Shifting(taper=True)``) it reads 1.99-2.01 at nx = 12 (against
+    0.00015625) and 20."""
     import numpy as np
 
     mod = _bench("exact_projection")
