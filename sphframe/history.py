@@ -699,7 +699,11 @@ class _Records(BackendArray):
         f, j = self.sources[k]
         try:
             ds = netCDF4.Dataset(f)
-        except FileNotFoundError:
+        except OSError:
+            # removed by the consolidation: before the open (FileNotFoundError) or while
+            # HDF5 opened it (then a bare "HDF error"); the single file holds the record
+            if os.path.exists(f):
+                raise
             f, j = self.path, k
             ds = netCDF4.Dataset(f)
         with ds:

@@ -349,6 +349,35 @@ def test_open_history_load_while_the_run_ends_between_joining_and_reading(tmp_pa
     assert len(calls) == 2                 # the first read was retried
 
 
+def test_a_record_file_removed_while_hdf5_opens_it_is_read_from_the_single_file(
+        tmp_path, monkeypatch):
+    # the consolidation's rmtree can unlink a record file between netCDF's look and HDF5's
+    # open: that open fails with a bare "HDF error" (not FileNotFoundError), and the folder
+    # may still be there (CI under load: "h.nc is damaged ... r00000020.nc")
+    import sphframe.history as history
+
+    path = tmp_path / "h.nc"
+    w = running_history(path, 3)
+    ds = open_history(path)                # lazy: particle variables read per record
+    w.close()                              # consolidated, records folder removed
+    os.makedirs(records_dir(path))         # ... as if rmtree had not reached the folder yet
+    class HDF5Open:                        # history's netCDF4, xarray's left alone
+        def __getattr__(self, name):
+            return getattr(netCDF4, name)
+
+        def Dataset(self, f, *a, **kw):
+            if not os.path.exists(f):
+                raise OSError(-101, "NetCDF: HDF error", f)
+            return netCDF4.Dataset(f, *a, **kw)
+
+    monkeypatch.setattr(history, "netCDF4", HDF5Open())
+    x = ds.position.values
+    ds.close()
+    with open_history(path) as single:
+        np.testing.assert_array_equal(x, single.position.values)
+    assert x.shape[0] == 3 and np.isfinite(x).all()
+
+
 def test_sigterm_keeps_the_records_and_the_run_restarts(tmp_path):
     """A batch scheduler ends a job with SIGTERM: the run unwinds as from Ctrl-C (status
     143), its history is one consolidated file marked interrupted, and it restarts."""
