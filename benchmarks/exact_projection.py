@@ -277,8 +277,8 @@ def register(cut, history_cut, pair="consistent", coarse=0, solver="dense",
     :data:`NAME`, with its pair (``"consistent"`` or ``"adjoint"``), its cuts and its
     pressure grid (``coarse`` > 0: spacing ``coarse * dx``; 0: at the particles) and the
     coarse solve (``"dense"`` or ``"lsqr"``); ``shift_limiter``: the limiter of its
-    shift's Adams-Bashforth correction (``"auto"`` or one of
-    ``sphframe.schemes.ipc2.SHIFT_LIMITERS``; plain ipc2 keeps ``"auto"``)."""
+    shift's Adams-Bashforth correction, or ``"midpoint"``, the midpoint rule (``"auto"`` or
+    one of ``sphframe.schemes.ipc2.SHIFT_LIMITERS``; plain ipc2 keeps ``"auto"``)."""
     from sphframe import schemes
 
     if pair not in PAIRS:

@@ -208,6 +208,84 @@ def test_ipc2_limits_its_shift_extrapolation_smoothly_for_a_smooth_law():
     assert modes == {"xu": 0, "taper": 1}
 
 
+def _xu_tapered(y, x, h, coef, cap):
+    """Xu's law tapered at the support (``Shifting(taper=True)``) in numpy, on the unit
+    periodic square at positions ``y``, over the pairs within 2h at ``x``."""
+    def sep(z):
+        d = z[:, None, :] - z[None, :, :]
+        return d - np.round(d)
+
+    keep = np.linalg.norm(sep(x), axis=2) < 2 * h
+    d = sep(y)
+    r = np.linalg.norm(d, axis=2)
+    q2 = (r / (2 * h)) ** 2
+    w = np.where(keep & (r > 0) & (q2 < 1), (1 - q2) ** 2, 0.0)
+    s = (w[:, :, None] * d / np.where(r > 0, r, 1.0)[:, :, None] ** 3).sum(axis=1)
+    dr = coef * ((w * r).sum(axis=1) / w.sum(axis=1))[:, None] ** 2 * s
+    return dr / np.sqrt(1 + (dr ** 2).sum(axis=1) / cap ** 2)[:, None]
+
+
+def test_ipc2_midpoint_shift_is_the_law_at_the_half_step_positions(monkeypatch):
+    """``shift_limiter = "midpoint"``: the displacement of a step is the law evaluated at
+    ``x^n + dt/2 (v^{n+1/2} + dr_Euler / dt)`` with the speed of ``v^{n+1/2} = v^n + dt/2
+    F^n``, over the pairs of ``x^n``. Checked against the law written out in numpy on a
+    lattice disturbed by 0.1 dx, where the half step changes the shift by half of itself.
+    A pair that enters the support during the half step is not in the list: with it the
+    law differs by 0.4 % here (its weight is the taper's, O(dt^2))."""
+    from sphframe.plugins import Shifting
+    from sphframe.schemes.ipc2 import IPC2Scheme
+
+    monkeypatch.setattr(IPC2Scheme, "shift_limiter", "midpoint")
+    sc = cases.get("taylor-green").scene(12, shifting=Shifting(taper=True))
+    sim = Simulation(sc, threads=1, scheme="ipc2")
+    st = sim.state
+    nf = st.n_fluid
+    st.x[:nf] += np.random.default_rng(1).uniform(-0.1, 0.1, (nf, 2)) * sc.dx
+    sim.scheme.prime()
+    sim.step()
+    x, v, F = (st.x[:nf].copy(), st.v[:nf].copy(), st["total_acceleration"][:nf].copy())
+    sim.step()
+    dt, cap, alpha, h = st.dt, 0.2 * sc.dx, 0.1, st.h
+    speed = lambda u: float(np.linalg.norm(u, axis=1).max())  # noqa: E731
+    euler = _xu_tapered(x, x, h, alpha * speed(v) * dt, cap)
+    vh = v + 0.5 * dt * F
+    y = x + 0.5 * dt * vh + 0.5 * euler
+    want = _xu_tapered(y, x, h, alpha * speed(vh) * dt, cap)
+    got = st["shift_velocity"][:nf] * dt
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert np.abs(euler - want).max() > 0.3 * np.abs(want).max()
+
+
+def test_ipc2_midpoint_shift_stays_bounded_where_plain_adams_bashforth_does_not(monkeypatch):
+    """Taylor-Green nx = 30 to t = 0.5 at the default Courant number with the tapered law:
+    plain AB2 on the shift (``"none"``) loses the arrangement (L1 35 %: AB2 is stable on a
+    decay for half of Euler's step, and shifting sits near that bound); the midpoint rule,
+    stable to Euler's step, reads 4.0 % (the smooth limiter 2.7 %, Xu's law 0.68 %)."""
+    from sphframe.cases.taylor_green import tg_velocity
+    from sphframe.plugins import Shifting
+    from sphframe.schemes.ipc2 import IPC2Scheme
+
+    def l1(rule):
+        monkeypatch.setattr(IPC2Scheme, "shift_limiter", rule)
+        sc = cases.get("taylor-green").scene(30, shifting=Shifting(taper=True))
+        sim = Simulation(sc, threads=1, scheme="ipc2")
+        st = sim.state
+        while st.t < 0.5 * (1 - 1e-12):
+            sim.step(0.5)
+        nf = st.n_fluid
+        s = np.linalg.norm(st.v[:nf], axis=1)
+        e = np.linalg.norm(tg_velocity(st.x[:nf], st.t, nu=sc.meta["nu"]), axis=1)
+        return float(np.mean(np.abs(s - e)) / np.mean(e))
+
+    mid, ab2 = l1("midpoint"), l1("none")
+    assert mid < 0.06 and ab2 > 0.2, (mid, ab2)
+    # the second evaluation reads pair vectors only: a law not marked smooth is refused
+    monkeypatch.setattr(IPC2Scheme, "shift_limiter", "midpoint")
+    with pytest.raises(ValueError, match="shift_limiter 'midpoint' needs displacement "
+                                         r"plugins with smooth_displacement.*\['shifting'\]"):
+        Simulation(cases.get("taylor-green").scene(12), threads=1, scheme="ipc2")
+
+
 # ---- the paper's pressure equation ----------------------------------------------------
 
 def test_paper_pressure_matrix_is_not_symmetric_and_its_solve_converges():

@@ -55,6 +55,10 @@ the history (``shift_velocity``), except where ``u_s`` reversed since the last s
 particle pushed back and forth at the shifting cap, where the extrapolation doubles the
 swing: Taylor-Green nx = 30 at CFL 0.25 reached 40 % of dx per step; the L1 error peaked
 at 4.9 % near t = 0.3 and ended at 1.2 % at t = 0.5, with the limiter 1.9 % and 0.7 %).
+``shift_limiter = "midpoint"`` replaces the extrapolation by the explicit midpoint rule: the
+law evaluated a second time at the half-step positions (:meth:`IPC2Scheme._midpoint_shift`),
+second order and stable to Euler's step; it is for smooth laws (``Shifting(taper=True)``)
+and step studies, and not the default (README, "Shifting that keeps the order").
 
 Start: the analytic initial velocity is not discretely divergence-free; it is first
 projected at ``x^0``, then ``F^0`` is the total acceleration of a half step from ``x^0``
@@ -66,6 +70,8 @@ balanced forces are those of :mod:`sphframe.schemes.balanced`.
 """
 
 from __future__ import annotations
+
+import copy
 
 import numba as nb
 import numpy as np
@@ -87,8 +93,11 @@ PRESSURE_1 = FieldSpec("pressure_1", (), units="Pa", saved=True, owner="ipc2",
 PRESSURE_2 = FieldSpec("pressure_2", (), units="Pa", saved=True, owner="ipc2",
                        long_name="pressure two steps back")
 
-#: the limiters of the shift's Adams-Bashforth correction (see :func:`ab2_shift`)
-SHIFT_LIMITERS = ("switch", "smooth", "none")
+#: how the shift is advanced: the limiters of its Adams-Bashforth correction (see
+#: :func:`ab2_shift`), or ``"midpoint"``, the explicit midpoint rule (see
+#: :meth:`IPC2Scheme._midpoint_shift`)
+SHIFT_LIMITERS = ("switch", "smooth", "none", "midpoint")
+MIDPOINT = SHIFT_LIMITERS.index("midpoint")
 
 #: weights of the pressure filter on (p^n, p^{n-1}, p^{n-2}): they sum to one, cancel a
 #: period-2 oscillation and are exact for a pressure linear in time
@@ -134,6 +143,22 @@ def ab2_shift(dr, dt, u_prev, c, mode=0):
             u_prev[i, k] = u
 
 
+@nb.njit(cache=True, parallel=True)
+def advance_pairs(offsets, j, rx, ry, rz, disp, ox, oy, oz):
+    """The pair separations ``x_i - x_j`` after every particle moved by ``disp`` (n, dim;
+    walls included), same pairs: ``o = r + disp_i - disp_j`` (``rz``/``oz``: ``NO_Z`` in
+    2D)."""
+    n = offsets.shape[0] - 1
+    three = rz.ndim == 1
+    for i in nb.prange(n):
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            ox[k] = rx[k] + disp[i, 0] - disp[jj, 0]
+            oy[k] = ry[k] + disp[i, 1] - disp[jj, 1]
+            if three:
+                oz[k] = rz[k] + disp[i, 2] - disp[jj, 2]
+
+
 class IPC2Scheme(BalancedScheme):
     """Kick-drift-kick projection: trapezoidal velocity, midpoint-velocity drift."""
 
@@ -142,7 +167,8 @@ class IPC2Scheme(BalancedScheme):
                    "filtered pressure): one geometry and one pressure solve per step")
     #: the shift's AB2 limiter: "auto" (a smooth one when every displacement plugin is
     #: smooth, else the switch), or one of :data:`SHIFT_LIMITERS`; a subclass sets it
-    #: (``benchmarks/exact_projection.py --shift-limiter``), "none" only for step studies
+    #: (``benchmarks/exact_projection.py --shift-limiter``), "none" only for step studies,
+    #: "midpoint" (no extrapolation: the midpoint rule) only with smooth displacements
     shift_limiter = "auto"
 
     def fields(self, scene):
@@ -156,6 +182,7 @@ class IPC2Scheme(BalancedScheme):
         self._pf = np.zeros(self.state.n)
         self._apf = np.zeros((nf, self.state.dim))
         self._kept = None           # (matrix, corrector pair coefficients) of the last solve
+        self._mid_disp = self._mid_r = None     # buffers of the midpoint shift
         # the reversal limiter is a switch in time: made smooth when every displacement is
         # smooth in the positions (Shifting(taper=True)), where a switch would cost the order
         shifters = [model.pm.get_plugin(impl.plugin_name)
@@ -165,6 +192,12 @@ class IPC2Scheme(BalancedScheme):
         limiter = self.shift_limiter
         if limiter == "auto":
             limiter = "smooth" if smooth else "switch"
+        if limiter == "midpoint" and shifters and not smooth:
+            # the second evaluation hands over pair vectors at the half step, not particles
+            rough = [p.name for p in shifters if not getattr(p, "smooth_displacement", False)]
+            raise ValueError(f"ipc2: shift_limiter 'midpoint' needs displacement plugins "
+                             f"with smooth_displacement (e.g. Shifting(taper=True)); "
+                             f"{rough} are not")
         self._shift_mode = SHIFT_LIMITERS.index(limiter)
 
     def invalidate(self):
@@ -203,13 +236,17 @@ class IPC2Scheme(BalancedScheme):
         st.dt, st.dt_reason = dt, reason
         v = st.v
         x = st.x
-        # shifting at x^n, second order by Adams-Bashforth on its rate
+        # shifting at x^n, second order by Adams-Bashforth on its rate (or the midpoint rule)
         dr = st.dr[:nf]
         dr[:] = 0.0
         hook.sph_displacement(state=st, nbrs=nb, dt=dt, dr=dr)
         us_prev = st["shift_velocity"][:nf]
-        c = 0.5 * dt * dt / dt_prev if st.step > 0 and dt_prev > 0.0 else 0.0
-        ab2_shift(dr, dt, us_prev, c, self._shift_mode)
+        if self._shift_mode == MIDPOINT:
+            self._midpoint_shift(nb, dt, F, dr)
+            np.multiply(dr, 1.0 / dt, out=us_prev)
+        else:
+            c = 0.5 * dt * dt / dt_prev if st.step > 0 and dt_prev > 0.0 else 0.0
+            ab2_shift(dr, dt, us_prev, c, self._shift_mode)
         sw.lap("predictor")
         # volume relaxation from x^n, with the matrix of x^n
         beta = self.relaxation_fraction(dt, dt)
@@ -244,6 +281,43 @@ class IPC2Scheme(BalancedScheme):
         hook.sph_after_step(state=st, nbrs=nb)
         m.fresh = True                              # the geometry is that of x^{n+1}
         sw.lap("update")
+
+    def _midpoint_shift(self, nb, dt, F, dr):
+        """The shift of the explicit midpoint rule: ``dr`` (Euler's, from ``x^n`` and
+        ``v^n``) is replaced by the displacement at ``x^n + dt/2 (v^{n+1/2} + dr / dt)``
+        with the velocity ``v^{n+1/2} = v^n + dt/2 F^n``. Second order like Adams-Bashforth
+        2, but stable on a decay up to Euler's step (``1 + z + z^2/2``), where AB2 is
+        stable only to half of it. The second evaluation moves the pair vectors, not the
+        particles: the hook gets the same pairs with ``x_i - x_j`` at the half-step
+        positions, which is all a smooth displacement plugin reads (its kernel values
+        ``w``, ``f`` stay those of ``x^n``); a pair that enters the support in the half
+        step is missed, at a weight of the taper's ``O(dt^2)``."""
+        st = self.state
+        nf = st.n_fluid
+        if self._mid_disp is None or self._mid_disp.shape[0] != st.n:
+            self._mid_disp = np.zeros((st.n, st.dim))
+        disp = self._mid_disp
+        disp[nf:] = (0.5 * dt) * st.v[nf:]           # walls move with their velocity
+        vh = self._vhalf
+        np.multiply(F, 0.5 * dt, out=vh)
+        vh += st.v[:nf]
+        disp[:nf] = (0.5 * dt) * vh + 0.5 * dr
+        npair = nb.rx.shape[0]
+        if self._mid_r is None or self._mid_r[0].shape[0] < npair:
+            self._mid_r = [np.empty(npair + npair // 4) for _ in range(st.dim)]
+        ox, oy = self._mid_r[0][:npair], self._mid_r[1][:npair]
+        oz = self._mid_r[2][:npair] if st.dim == 3 else nb.rz
+        advance_pairs(nb.offsets, nb.j, nb.rx, nb.ry, nb.rz, disp, ox, oy, oz)
+        mid = copy.copy(nb)
+        mid.rx, mid.ry, mid.rz = ox, oy, oz
+        v_n = self._vold
+        v_n[:] = st.v[:nf]
+        st.v[:nf] = vh
+        dr[:] = 0.0
+        try:
+            self.hook.sph_displacement(state=st, nbrs=mid, dt=dt, dr=dr)
+        finally:
+            st.v[:nf] = v_n
 
     def _project(self, nb, tau, sw):
         """Make ``state.v`` divergence-free at the current positions with the step
