@@ -24,6 +24,11 @@ square's moments are those of a circle.)
 Prints per scheme the differences, the orders between consecutive steps and their
 least-squares slope; wall times are on whatever load the machine has (given beside).
 
+``--shifting`` (taylor-green) sets the shifting law, as ``exact_projection.py
+--shifting`` does (``xu``, the case's; ``xu-taper``, ``xu-taper-nocap``, ``fickian``);
+``--exact-projection`` makes that script's exact projection (coarse pressure on a grid of
+2 dx, LSQR) a scheme of the study, ``--scheme ipc2-exact``, with ``--shift-limiter``.
+
 ``--sensitivity EPS ...`` (taylor-green) measures how fast the particles forget a
 perturbation: two runs at the finest step, one of them with the step multiplied by
 ``1 + EPS``, compared particle by particle and as fields at ten times up to t = 0.5
@@ -79,12 +84,25 @@ def l1(a, b):
     return float(np.mean(np.linalg.norm(a - b, axis=1)) / np.mean(np.linalg.norm(b, axis=1)))
 
 
-def run(case, scheme, nx, dt):
-    """One run with the fixed step ``dt``: what the case's measure needs, and the wall time."""
+def _exact_projection():
+    """benchmarks/exact_projection.py, imported from beside this script."""
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    try:
+        import exact_projection
+    finally:
+        sys.path.pop(0)
+    return exact_projection
+
+
+def run(case, scheme, nx, dt, shifting=None):
+    """One run with the fixed step ``dt``: what the case's measure needs, and the wall
+    time; ``shifting``: a key of ``exact_projection.SHIFTING`` (None: the case's)."""
     from sphframe import Simulation, cases
+    from sphframe.plugins import Shifting
 
     c = cases.get(case)
-    sc = c.scene(nx)
+    sc = (c.scene(nx) if shifting is None else
+          c.scene(nx, shifting=Shifting(**_exact_projection().SHIFTING[shifting])))
     sc.dt_fixed = dt
     sim = Simulation(sc, threads=1, scheme=scheme)
     t0 = time.perf_counter()
@@ -159,6 +177,13 @@ def main(argv=None):
     p.add_argument("--sensitivity", type=float, nargs="+", default=None, metavar="EPS",
                    help="taylor-green: instead of the study, the growth of a relative "
                         "perturbation EPS of the finest step (e.g. 1e-10 1e-3)")
+    p.add_argument("--shifting", default=None,
+                   choices=("xu", "xu-taper", "xu-taper-nocap", "fickian"),
+                   help="taylor-green: the shifting law (default the case's, xu)")
+    p.add_argument("--exact-projection", action="store_true",
+                   help="register exact_projection.py's scheme as --scheme ipc2-exact")
+    p.add_argument("--shift-limiter", default="auto",
+                   help="ipc2-exact's shift rule (exact_projection.py --shift-limiter)")
     p.add_argument("--json", action="store_true", help="JSON lines only")
     args = p.parse_args(argv)
     import numba
@@ -168,6 +193,16 @@ def main(argv=None):
 
     cfg = dict(CASES[args.case])
     try:
+        if args.shifting is not None and args.case != "taylor-green":
+            raise ValueError("--shifting is a taylor-green option")
+        if args.exact_projection:
+            if args.case != "taylor-green":
+                raise ValueError("--exact-projection runs taylor-green only (doubly "
+                                 "periodic, single phase)")
+            _exact_projection().register(1e-2, None, "consistent", 2, "lsqr",
+                                         args.shift_limiter)
+        elif args.shift_limiter != "auto":
+            raise ValueError("--shift-limiter is the rule of --exact-projection's scheme")
         for s in args.scheme:
             schemes.check_name(s, "temporal_order: --scheme")
         if args.nx is not None:
@@ -199,10 +234,12 @@ def main(argv=None):
                       "\n".join(f"{k}: {v}" for k, v in out.items()), flush=True)
         return 0
     for scheme in args.scheme:
-        ref, ref_steps, ref_wall = run(args.case, scheme, cfg["nx"], cfg["ref"])
-        res = [run(args.case, scheme, cfg["nx"], dt) for dt in cfg["dts"]]
+        ref, ref_steps, ref_wall = run(args.case, scheme, cfg["nx"], cfg["ref"],
+                                       args.shifting)
+        res = [run(args.case, scheme, cfg["nx"], dt, args.shifting) for dt in cfg["dts"]]
         diff = differences(args.case, [r[0] for r in res], ref)
         out = {"case": args.case, "scheme": scheme, "nx": cfg["nx"], "dts": cfg["dts"],
+               "shifting": args.shifting or "case", "shift_limiter": args.shift_limiter,
                "ref_dt": cfg["ref"], "steps": [r[1] for r in res], "ref_steps": ref_steps,
                "wall_s": [round(r[2], 3) for r in res], "ref_wall_s": round(ref_wall, 2)}
         for name, errs in diff.items():
@@ -211,7 +248,7 @@ def main(argv=None):
             out[f"{name}_orders"] = [round(o, 2) for o in pairs]
             out[f"{name}_slope"] = round(slope, 2)
         if args.floor:
-            fl, _, _ = run(args.case, scheme, cfg["nx"], cfg["ref"] * 1.008)
+            fl, _, _ = run(args.case, scheme, cfg["nx"], cfg["ref"] * 1.008, args.shifting)
             for name, errs in differences(args.case, [fl], ref).items():
                 out[f"{name}_floor"] = float(f"{errs[0]:.4g}")
         out["load"] = round(os.getloadavg()[0], 2)

@@ -192,6 +192,10 @@ def test_static_benchmarks_reject_bad_options_before_running(name, args, needle)
     (["--case", "square-drop", "--sensitivity", "1e-6"], "taylor-green only"),
     (["--sensitivity", "0"], "--sensitivity = 0.0 is out of range (0, 0.1]"),
     (["--sensitivity", "0.5"], "--sensitivity = 0.5 is out of range (0, 0.1]"),
+    (["--case", "square-drop", "--shifting", "xu-taper"], "--shifting is a taylor-green"),
+    (["--case", "square-drop", "--exact-projection"], "runs taylor-green only"),
+    (["--shift-limiter", "midpoint"], "--shift-limiter is the rule of --exact-projection"),
+    (["--exact-projection", "--shift-limiter", "rk4"], "shift_limiter must be 'auto' or"),
 ])
 def test_temporal_order_rejects_bad_sensitivity_before_running(args, needle, capsys):
     with pytest.raises(SystemExit):
