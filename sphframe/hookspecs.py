@@ -143,7 +143,12 @@ def sph_displacement(state, nbrs, dt, dr):
     jump when a neighbour enters the support, no hard cap) says so with an attribute
     ``smooth_displacement = True``; ``ipc2`` then limits its Adams-Bashforth extrapolation
     of the displacement smoothly instead of by a switch (see ``Shifting(taper=True)``).
-    Without the attribute a displacement is taken as non-smooth."""
+    Without the attribute a displacement is taken as non-smooth. Such a plugin should
+    read the positions only through the pair vectors ``nbrs.rx``, ``ry``, ``rz`` (and
+    ``state.v``): ``ipc2``'s ``shift_limiter = "midpoint"`` calls the hook a second time
+    in a step with those vectors moved to the half-step positions and ``state.v`` at the
+    half step, over the same pairs (``nbrs.w``, ``f`` and ``state.x`` are those of the
+    step's start)."""
 
 
 @hookspec
