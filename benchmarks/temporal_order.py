@@ -177,8 +177,7 @@ def main(argv=None):
     p.add_argument("--sensitivity", type=float, nargs="+", default=None, metavar="EPS",
                    help="taylor-green: instead of the study, the growth of a relative "
                         "perturbation EPS of the finest step (e.g. 1e-10 1e-3)")
-    p.add_argument("--shifting", default=None,
-                   choices=("xu", "xu-taper", "xu-taper-nocap", "fickian"),
+    p.add_argument("--shifting", default=None, choices=sorted(_exact_projection().SHIFTING),
                    help="taylor-green: the shifting law (default the case's, xu)")
     p.add_argument("--exact-projection", action="store_true",
                    help="register exact_projection.py's scheme as --scheme ipc2-exact")
