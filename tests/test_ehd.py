@@ -412,3 +412,25 @@ def test_pair_force_is_the_stress_jump_in_3d_too():
                st.quantity("correction_fluid"), e, q, st["eps"], st.phase, nf, f)
     total = (f * st.vol[:nf, None]).sum(axis=0) / (L * L)
     assert total == pytest.approx(jump, rel=5e-3)
+
+
+def test_the_case_density_sets_the_laplace_number_and_is_checked():
+    """``--param rho=`` reaches both fluids, the Laplace number rho gamma r / mu^2 is in
+    the scene's meta (the paper's 1000 kg m-3, the default: La = 10), and a bad density
+    is refused by name."""
+    from sphframe.cases import get
+
+    case = get("ehd-drop")
+    sc = case.scene(24, rho=200.0)
+    assert {f.rho for f in sc.fluids} == {200.0}
+    assert sc.meta["laplace_number"] == pytest.approx(2.0)
+    assert case.scene(24).meta["laplace_number"] == pytest.approx(10.0)
+    assert get("ehd-drop-3d").scene(12, rho=500.0).meta["laplace_number"] == pytest.approx(5.0)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="rho"):
+            case.scene(24, rho=bad)
+    # the run: four viscous times rho r^2 / mu (0.4 s at the paper's density), but no
+    # fewer than 15 visco-capillary times mu r / gamma (0.15 s) when the fluid is lighter
+    assert case.t_end(case.scene(24)) == pytest.approx(0.4)
+    assert case.t_end(case.scene(24, rho=200.0)) == pytest.approx(0.15)
+    assert case.t_end(case.scene(24, rho=500.0)) == pytest.approx(0.2)

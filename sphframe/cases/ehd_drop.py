@@ -1,8 +1,8 @@
 """A leaky-dielectric drop in a uniform electric field (paper section 5.3).
 
 Domain ``box_over_r`` r square (the paper's is 8r; default 16r, see below), drop of radius
-r = 0.01 m at the centre, rho1 = rho2 = 1000,
-mu1 = mu2 = 1, gamma = 1, no-slip walls and Neumann pressure as in ``laplace``; the
+r = 0.01 m at the centre, rho1 = rho2 = 1000 (``rho=`` sets it), mu1 = mu2 = 1,
+gamma = 1, no-slip walls and Neumann pressure as in ``laplace``; the
 potential is fixed on the bottom (0) and top (E0 H) walls, zero normal gradient on the
 sides, so the applied field is E0 downwards (vertical). The bulk has eps2 = 1 F/m and
 sigma2 = 1 S/m (only the ratios S = eps1/eps2, R = sigma1/sigma2 matter in the
@@ -27,8 +27,8 @@ Theory (small deformation, D = (A - B)/(A + B), A along the field):
   paper's eq. 26 prints 9/8 (``taylor_paper``), twice Taylor's.
 
 The steady deformation is the mean of ``field_deformation`` over the last 30 % of the
-run, which lasts four viscous times rho r^2 / mu (0.4 s): the window is 2.8-4 of them.
-The deformation settles after about two (0.2 s at nx = 48).
+run, which lasts four viscous times rho r^2 / mu and at least 15 visco-capillary times
+mu r / gamma (0.4 s at the default density, 0.15 s below 375 kg m-3).
 """
 
 from __future__ import annotations
@@ -63,6 +63,13 @@ def taylor(S, R, ca, prefactor=9.0 / 16.0):
     return prefactor * ca * (R * R + 1.0 - 3.5 * S + 1.5 * R) / (2.0 + R) ** 2
 
 
+def laplace_number(rho, gamma, r, mu) -> float:
+    """``La = rho gamma r / mu^2``: the drop's electric Reynolds number
+    ``rho U r / mu`` with the electro-viscous velocity ``U = eps E0^2 r / mu`` is
+    ``La Ca_E``, and the small-deformation theory assumes it small."""
+    return rho * gamma * r / mu**2
+
+
 def ehd_drop_scene(nx, S=0.5, R=3.0, ca_e=0.1, r=0.01, gamma=1.0, rho=1000.0, mu=1.0,
                    eps2=1.0, sigma2=1.0, mean="laminate", name="ehd-drop",
                    volume_relaxation=None, volume_relaxation_time=None, box_over_r=16.0,
@@ -79,6 +86,7 @@ def ehd_drop_scene(nx, S=0.5, R=3.0, ca_e=0.1, r=0.01, gamma=1.0, rho=1000.0, mu
     ca_e = check_number(name, "ca_e", ca_e, lo=0.0, hi=10.0)
     box_over_r = check_number(name, "box_over_r", box_over_r, lo=4.0, hi=64.0)
     lam = check_number(name, "lam", lam, lo=0.0, lo_open=True, hi=1e3)
+    rho = check_number(name, "rho", rho, lo=0.0, lo_open=True, hi=1e5)
     side = box_over_r * r
     e0 = math.sqrt(ca_e * gamma / (eps2 * r))
     centre = (side / 2,) * dim
@@ -98,7 +106,7 @@ def ehd_drop_scene(nx, S=0.5, R=3.0, ca_e=0.1, r=0.01, gamma=1.0, rho=1000.0, mu
         meta={"case": name, "nx": nx, "r": r, "gamma": gamma, "rho": rho, "mu": mu,
               "S": S, "R": R, "ca_e": ca_e, "E0": e0, "eps2": eps2, "sigma2": sigma2,
               "mean": mean, "box_over_r": box_over_r, "dim": dim, "lam": lam,
-              "force": force})
+              "force": force, "laplace_number": laplace_number(rho, gamma, r, mu)})
 
 
 class EHDDrop(Case):
@@ -123,15 +131,25 @@ class EHDDrop(Case):
                                               "the interface pairs)"),
               **RELAXATION_PARAMS,
               "cases": Param(kind="sequence", help="(S, R, ca_e) triples for validate"),
-              "box_over_r": Param(lo=4.0, hi=64.0, help="box side over drop radius (paper 8)")}
+              "box_over_r": Param(lo=4.0, hi=64.0, help="box side over drop radius (paper 8)"),
+              "rho": Param(lo=0.0, lo_open=True, hi=1e5,
+                           help="density of both fluids (kg m-3, paper 1000); sets the "
+                                "Laplace number rho gamma r / mu^2 and with it the drop's "
+                                "electric Reynolds number La Ca_E")}
 
     #: the space dimension and the default box side over the drop radius
     dim = 2
     box_default = 16.0
+    #: the density of both fluids (kg m-3), the paper's: a Laplace number rho gamma r /
+    #: mu^2 of 10, so the drop's electric Reynolds number La Ca_E is 0.5-2 over the
+    #: circulating cases and 5-20 for (2.2, 2). ``--param rho=`` lowers it (README,
+    #: "Inertia and the slow drift": at La = 2 the deformation reaches its first plateau
+    #: sooner, and drifts after it as at La = 10)
+    default_rho = 1000.0
 
     def scene(self, nx, S=0.5, R=3.0, ca_e=0.1, mean="laminate", volume_relaxation=None,
               volume_relaxation_time=None, cases=None, box_over_r=None, lam=1.0,
-              force="stress", **params):
+              force="stress", rho=None, **params):
         if cases is not None:
             raise ValueError(f"case {self.name}: cases is a parameter of validate only "
                              f"(one run takes S, R, ca_e)")
@@ -139,11 +157,20 @@ class EHDDrop(Case):
                               volume_relaxation=volume_relaxation,
                               volume_relaxation_time=volume_relaxation_time,
                               box_over_r=self.box_default if box_over_r is None else box_over_r,
-                              dim=self.dim, lam=lam, force=force)
+                              dim=self.dim, lam=lam, force=force,
+                              rho=self.default_rho if rho is None else rho)
+
+    #: the run's length in viscous times rho r^2 / mu and, at least, in visco-capillary
+    #: times mu r / gamma (the shape's own relaxation): the deformation approaches its
+    #: first plateau on the slower of the two (at La = 2 and 0.5, where the viscous time
+    #: is the shorter, the runs of (0.5, 3) and (0.5, 0.05) at Ca_E 0.2 reached it by
+    #: about 10 mu r / gamma; README, "Inertia and the slow drift")
+    viscous_times, capillary_times = 4.0, 15.0
 
     def t_end(self, scene):
         m = scene.meta
-        return 4.0 * m["rho"] * m["r"] ** 2 / m["mu"]
+        return max(self.viscous_times * m["rho"] * m["r"] ** 2 / m["mu"],
+                   self.capillary_times * m["mu"] * m["r"] / m["gamma"])
 
     def output_every(self, scene):
         return self.t_end(scene) / 40
@@ -183,6 +210,8 @@ class EHDDrop(Case):
             "max_D_N_drift": drift, "sign_ok": sign_ok, "D_N_drift": drift,
             "deformation_drift": float(drift * abs(d)),
             "circulation": circ, "circulation_ok": circ_ok,
+            "laplace_number": m["laplace_number"],
+            "electric_reynolds": m["laplace_number"] * m["ca_e"],
             "drop_field": (float(ds["drop_field"].values[0]) if "drop_field" in ds
                            else float("nan")),
             "drop_field_theory": self.field_theory(m),

@@ -77,9 +77,7 @@ class EHDDrop3D(EHDDrop):
         scene.dt_scale = self.dt_scale
         return scene
 
-    def t_end(self, scene):
-        m = scene.meta
-        return 3.0 * m["rho"] * m["r"] ** 2 / m["mu"]
+    viscous_times = 3.0
 
     def output_every(self, scene):
         return self.t_end(scene) / 30
