@@ -19,7 +19,12 @@ of each the discrete force carries at a given resolution.
 
     python benchmarks/ehd_traction.py --dim 3 --r-dx 4 6 --S 3 --R 3 --force stress product
 
-One JSON line per (dim, r/dx, S, R, force, mean).
+One JSON line per (dim, r/dx, S, R, force, mean). With ``--run T`` the same fit follows a
+running drop (the ``ehd-drop`` scene, in a 16 r box unless ``--box-over-r`` says
+otherwise), one line per record, beside D_N against the theory:
+
+    python benchmarks/ehd_traction.py --dim 2 --r-dx 6 --S 2.2 --R 2 --ca-e 2 --rho 500 \
+        --run 0.3 --force stress pair
 """
 
 from __future__ import annotations
@@ -34,7 +39,6 @@ import numpy as np
 def traction(dim, r_dx, S, R, force="stress", mean="laminate", box_over_r=6.0, bins=9):
     from sphframe import Box, Circle, Fluid, Scene, Simulation, Sphere
     from sphframe.plugins import EHD, Walls
-    from sphframe.plugins.ehd import towards_pole
 
     r, e0 = 0.01, 1.0
     side = box_over_r * r
@@ -48,10 +52,22 @@ def traction(dim, r_dx, S, R, force="stress", mean="laminate", box_over_r=6.0, b
                   boundaries=[Walls()], shifting=False, dt_max=1e-3)
     sim = Simulation(scene, threads=1)
     st = sim.state
+    sim.pm.hook.sph_forces(state=st, nbrs=sim.nbrs, acc=np.zeros((st.n_fluid, dim)))
+    row = fit(st, np.full(dim, side / 2), r, S, R, e0, dim, bins)
+    return {"dim": dim, "r_dx": r_dx, "S": S, "R": R, "force": force, "mean": mean,
+            "box_over_r": box_over_r, "n_fluid": st.n_fluid, **row}
+
+
+def fit(st, centre, r, S, R, e0, dim, bins=9):
+    """The normal and tangential electric traction of the state's last force evaluation
+    (``electric_force``) over the band ``|d - r| < 3.2 h`` about ``centre``, binned by
+    the polar angle from the field axis and fitted as in the module's docstring, with the
+    sharp interface's fit on the circle (sphere) of radius ``r`` in a field ``e0``."""
+    from sphframe.plugins.ehd import towards_pole
+
     nf = st.n_fluid
-    sim.pm.hook.sph_forces(state=st, nbrs=sim.nbrs, acc=np.zeros((nf, dim)))
     f = st["electric_force"][:nf]
-    d = st.x[:nf] - side / 2
+    d = st.x[:nf] - centre
     dist = np.sqrt((d * d).sum(axis=1))
     cos = np.abs(d[:, 1]) / dist
     f_n = (f * d).sum(axis=1) / dist
@@ -85,12 +101,50 @@ def traction(dim, r_dx, S, R, force="stress", mean="laminate", box_over_r=6.0, b
     sc = s * c
     b_sim = float((sc * np.array(tt)).sum() / (sc * sc).sum())
     b_ref = float((sc * tt_sharp).sum() / (sc * sc).sum())
-    return {"dim": dim, "r_dx": r_dx, "S": S, "R": R, "force": force, "mean": mean,
-            "box_over_r": box_over_r, "n_fluid": nf,
-            "a0": float(a_sim[0]), "a2": float(a_sim[1]), "a0_sharp": float(a_ref[0]),
+    return {"a0": float(a_sim[0]), "a2": float(a_sim[1]), "a0_sharp": float(a_ref[0]),
             "a2_sharp": float(a_ref[1]), "a2_ratio": float(a_sim[1] / a_ref[1]),
             "b": b_sim, "b_sharp": b_ref,
             "b_ratio": b_sim / b_ref if b_ref != 0.0 else None}
+
+
+def running(dim, r_dx, S, R, ca_e, t_end, force="stress", mean="laminate", box_over_r=16.0,
+            rho=1000.0, records=8, bins=9):
+    """The same fit in a running EHD drop (the ``ehd-drop`` / ``ehd-drop-3d`` scene: the
+    case's fluids, surface tension, shifting and walls) at ``records`` times up to
+    ``t_end``, about the drop's centroid, beside D_N against the theory. The traction is
+    the one the last step applied, at the positions at that step's start (they move by
+    |v| dt, under a hundredth of dx here, before the record). The static measure sees the
+    lattice only; this one sees the arrangement that the flow leaves."""
+    from sphframe import Simulation
+    from sphframe.cases.ehd_drop import ehd_drop_scene, feng
+    from sphframe.cases.ehd_drop3d import taylor3d
+
+    nx = box_over_r * r_dx
+    if abs(nx - round(nx)) > 1e-9:
+        raise SystemExit(f"--box-over-r x --r-dx must be a whole number of particles "
+                         f"across the box, got {box_over_r:g} x {r_dx:g}")
+    scene = ehd_drop_scene(int(round(nx)), S=S, R=R, ca_e=ca_e, rho=rho, force=force,
+                           mean=mean, box_over_r=box_over_r, dim=dim)
+    m = scene.meta
+    theory = feng(S, R, ca_e) if dim == 2 else taylor3d(S, R, ca_e)
+    sim = Simulation(scene, threads=1)
+    sim.pm.hook.sph_forces(state=sim.state, nbrs=sim.nbrs,
+                           acc=np.zeros((sim.state.n_fluid, dim)))
+    rows = []
+    for k in range(records + 1):
+        if k:
+            ds = sim.run(t_end=t_end * k / records, output_every=t_end / records)
+        st = sim.state
+        inside = st.phase[:st.n_fluid] == 1
+        vol = st.vol[:st.n_fluid]
+        centre = (st.x[:st.n_fluid][inside] * vol[inside, None]).sum(axis=0) / vol[inside].sum()
+        row = fit(st, centre, m["r"], S, R, m["E0"], dim, bins)
+        d = float(ds["field_deformation"].values[-1]) if k else 0.0
+        rows.append({"dim": dim, "r_dx": r_dx, "S": S, "R": R, "ca_e": ca_e, "rho": rho,
+                     "force": force, "mean": mean, "box_over_r": box_over_r,
+                     "t": st.t, "step": st.step, "D_N": d, "D_theory": theory,
+                     "D_ratio": d / theory if theory else None, **row})
+    return rows
 
 
 def main(argv=None):
@@ -101,12 +155,25 @@ def main(argv=None):
     ap.add_argument("--R", type=float, default=3.0)
     ap.add_argument("--force", nargs="+", default=["stress", "product"])
     ap.add_argument("--mean", default="laminate")
-    ap.add_argument("--box-over-r", type=float, default=6.0)
+    ap.add_argument("--box-over-r", type=float, default=None,
+                    help="box side over drop radius (default 6 at rest, 16 with --run)")
+    ap.add_argument("--run", type=float, default=None, metavar="T",
+                    help="run the ehd-drop scene to T s and fit the traction at --records "
+                         "times as the particles rearrange (default: one evaluation at rest)")
+    ap.add_argument("--ca-e", type=float, default=0.1, help="with --run: Ca_E")
+    ap.add_argument("--rho", type=float, default=1000.0, help="with --run: density (kg m-3)")
+    ap.add_argument("--records", type=int, default=8, help="with --run: fits after t = 0")
     a = ap.parse_args(argv)
+    if a.box_over_r is None:
+        a.box_over_r = 6.0 if a.run is None else 16.0
     for name, value, lo in (("--S", a.S, 0.0), ("--R", a.R, 0.0),
                             ("--box-over-r", a.box_over_r, 4.0)):
         if not value > lo:
             raise SystemExit(f"{name} must be > {lo:g}, got {value}")
+    if a.run is not None and not (a.run > 0.0 and a.ca_e >= 0.0 and a.rho > 0.0
+                                  and a.records >= 1):
+        raise SystemExit(f"with --run: T must be > 0, --ca-e >= 0, --rho > 0 and --records "
+                         f">= 1, got {a.run}, {a.ca_e}, {a.rho}, {a.records}")
     if any(not r > 1.0 for r in a.r_dx):
         raise SystemExit(f"--r-dx must be > 1 (particles per drop radius), got {a.r_dx}")
     if a.mean not in ("laminate", "harmonic", "path", "arithmetic") or any(
@@ -118,6 +185,11 @@ def main(argv=None):
             raise SystemExit(f"--dim must be 2 or 3, got {dim}")
         for r_dx in a.r_dx:
             for force in a.force:
+                if a.run is not None:
+                    for row in running(dim, r_dx, a.S, a.R, a.ca_e, a.run, force, a.mean,
+                                       a.box_over_r, a.rho, a.records):
+                        print(json.dumps(row), flush=True)
+                    continue
                 t0 = time.perf_counter()
                 row = traction(dim, r_dx, a.S, a.R, force, a.mean, a.box_over_r)
                 row["wall_s"] = round(time.perf_counter() - t0, 2)

@@ -125,6 +125,22 @@ def test_ehd_traction_of_a_dielectric_drop_converges_to_the_sharp_one():
     assert row["a2_sharp"] == pytest.approx(0.5, rel=1e-12)
 
 
+def test_the_running_traction_starts_from_the_static_one_and_follows_the_run():
+    """``ehd_traction.py --run``: at t = 0 the running drop's fit is the static one's on
+    the same lattice (the same field, the same force: to round-off), and each later record
+    comes from the run, with D_N from the case's own diagnostic."""
+    bench = _bench("ehd_traction")
+    rest = bench.traction(2, 3.0, 2.2, 2.0, "stress", box_over_r=8.0)
+    rows = bench.running(2, 3.0, 2.2, 2.0, 2.0, 0.01, box_over_r=8.0, rho=500.0, records=2)
+    assert len(rows) == 3 and rows[0]["t"] == 0.0 and rows[0]["D_N"] == 0.0
+    assert rows[0]["a2_ratio"] == pytest.approx(rest["a2_ratio"], rel=1e-9)
+    assert rows[0]["a2_sharp"] == pytest.approx(rows[2]["a2_sharp"], rel=1e-12)
+    assert rows[1]["t"] == pytest.approx(0.005) and rows[2]["t"] == pytest.approx(0.01)
+    assert rows[2]["step"] > rows[1]["step"] > 0
+    # the flow has moved the particles, so the fit has moved too, and D_N is no longer 0
+    assert rows[2]["a2"] != rows[0]["a2"] and rows[2]["D_N"] != 0.0
+
+
 def test_the_stokes_response_to_a_mode2_force_layer_is_the_exact_one():
     """A prescribed mode-2 normal force layer (width 0.2 a, r = 6 dx, periodic 8 a square,
     benchmarks/stokes_response.py): the steady SPH flow's cos 2 theta radial velocity at
@@ -171,6 +187,9 @@ def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
     ("ehd_traction", ["--r-dx", "0.5"], "--r-dx must be > 1"),
     ("ehd_traction", ["--S", "-1"], "--S must be > 0"),
     ("ehd_traction", ["--force", "jump"], "--force stress, product or pair"),
+    ("ehd_traction", ["--run", "0"], "with --run: T must be > 0"),
+    ("ehd_traction", ["--run", "0.1", "--rho", "-1"], "with --run: T must be > 0"),
+    ("ehd_traction", ["--run", "0.1", "--r-dx", "6.3"], "whole number of particles"),
     ("csf_curvature", ["--spread", "wide"], "--spread must be one of band, fringe"),
     ("csf_curvature", ["--eps", "1.5"], "--eps must lie in (0, 1)"),
     ("drop_oscillation", ["--r-dx", "2"], "--r-dx must be >= 4"),
