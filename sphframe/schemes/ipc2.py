@@ -297,11 +297,15 @@ class IPC2Scheme(BalancedScheme):
         if self._mid_disp is None or self._mid_disp.shape[0] != st.n:
             self._mid_disp = np.zeros((st.n, st.dim))
         disp = self._mid_disp
-        disp[nf:] = (0.5 * dt) * st.v[nf:]           # walls move with their velocity
+        np.multiply(st.v[nf:], 0.5 * dt, out=disp[nf:])    # walls move with their velocity
         vh = self._vhalf
         np.multiply(F, 0.5 * dt, out=vh)
         vh += st.v[:nf]
-        disp[:nf] = (0.5 * dt) * vh + 0.5 * dr
+        # disp = dt/2 vh + dr/2, in place (no temporaries in the step)
+        d = disp[:nf]
+        np.multiply(vh, dt, out=d)
+        d += dr
+        d *= 0.5
         npair = nb.rx.shape[0]
         if self._mid_r is None or self._mid_r[0].shape[0] < npair:
             self._mid_r = [np.empty(npair + npair // 4) for _ in range(st.dim)]
