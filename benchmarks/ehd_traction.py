@@ -108,25 +108,25 @@ def fit(st, centre, r, S, R, e0, dim, bins=9):
 
 
 def running(dim, r_dx, S, R, ca_e, t_end, force="stress", mean="laminate", box_over_r=16.0,
-            rho=1000.0, records=8, bins=9):
+            rho=None, records=8, bins=9):
     """The same fit in a running EHD drop (the ``ehd-drop`` / ``ehd-drop-3d`` scene: the
     case's fluids, surface tension, shifting and walls) at ``records`` times up to
     ``t_end``, about the drop's centroid, beside D_N against the theory. The traction is
     the one the last step applied, at the positions at that step's start (they move by
     |v| dt, under a hundredth of dx here, before the record). The static measure sees the
     lattice only; this one sees the arrangement that the flow leaves."""
-    from sphframe import Simulation
-    from sphframe.cases.ehd_drop import ehd_drop_scene, feng
-    from sphframe.cases.ehd_drop3d import taylor3d
+    from sphframe import Simulation, cases
 
     nx = box_over_r * r_dx
     if abs(nx - round(nx)) > 1e-9:
         raise SystemExit(f"--box-over-r x --r-dx must be a whole number of particles "
                          f"across the box, got {box_over_r:g} x {r_dx:g}")
-    scene = ehd_drop_scene(int(round(nx)), S=S, R=R, ca_e=ca_e, rho=rho, force=force,
-                           mean=mean, box_over_r=box_over_r, dim=dim)
+    # the case's own scene (its step factor in 3D, its density unless given) and theory
+    case = cases.get("ehd-drop" if dim == 2 else "ehd-drop-3d")
+    scene = case.scene(int(round(nx)), S=S, R=R, ca_e=ca_e, rho=rho, force=force,
+                       mean=mean, box_over_r=box_over_r)
     m = scene.meta
-    theory = feng(S, R, ca_e) if dim == 2 else taylor3d(S, R, ca_e)
+    theory = case.theory(m)
     sim = Simulation(scene, threads=1)
     sim.pm.hook.sph_forces(state=sim.state, nbrs=sim.nbrs,
                            acc=np.zeros((sim.state.n_fluid, dim)))
@@ -140,7 +140,7 @@ def running(dim, r_dx, S, R, ca_e, t_end, force="stress", mean="laminate", box_o
         centre = (st.x[:st.n_fluid][inside] * vol[inside, None]).sum(axis=0) / vol[inside].sum()
         row = fit(st, centre, m["r"], S, R, m["E0"], dim, bins)
         d = float(ds["field_deformation"].values[-1]) if k else 0.0
-        rows.append({"dim": dim, "r_dx": r_dx, "S": S, "R": R, "ca_e": ca_e, "rho": rho,
+        rows.append({"dim": dim, "r_dx": r_dx, "S": S, "R": R, "ca_e": ca_e, "rho": m["rho"],
                      "force": force, "mean": mean, "box_over_r": box_over_r,
                      "t": st.t, "step": st.step, "D_N": d, "D_theory": theory,
                      "D_ratio": d / theory if theory else None, **row})
@@ -161,7 +161,8 @@ def main(argv=None):
                     help="run the ehd-drop scene to T s and fit the traction at --records "
                          "times as the particles rearrange (default: one evaluation at rest)")
     ap.add_argument("--ca-e", type=float, default=0.1, help="with --run: Ca_E")
-    ap.add_argument("--rho", type=float, default=1000.0, help="with --run: density (kg m-3)")
+    ap.add_argument("--rho", type=float, default=None,
+                    help="with --run: density (kg m-3; default the case's, 1000)")
     ap.add_argument("--records", type=int, default=8, help="with --run: fits after t = 0")
     a = ap.parse_args(argv)
     if a.box_over_r is None:
@@ -170,8 +171,8 @@ def main(argv=None):
                             ("--box-over-r", a.box_over_r, 4.0)):
         if not value > lo:
             raise SystemExit(f"{name} must be > {lo:g}, got {value}")
-    if a.run is not None and not (a.run > 0.0 and a.ca_e >= 0.0 and a.rho > 0.0
-                                  and a.records >= 1):
+    if a.run is not None and not (a.run > 0.0 and a.ca_e >= 0.0 and a.records >= 1
+                                  and (a.rho is None or a.rho > 0.0)):
         raise SystemExit(f"with --run: T must be > 0, --ca-e >= 0, --rho > 0 and --records "
                          f">= 1, got {a.run}, {a.ca_e}, {a.rho}, {a.records}")
     if any(not r > 1.0 for r in a.r_dx):
