@@ -123,8 +123,10 @@ def running(dim, r_dx, S, R, ca_e, t_end, force="stress", mean="laminate", box_o
                          f"across the box, got {box_over_r:g} x {r_dx:g}")
     # the case's own scene (its step factor in 3D, its density unless given) and theory
     case = cases.get("ehd-drop" if dim == 2 else "ehd-drop-3d")
-    scene = case.scene(int(round(nx)), S=S, R=R, ca_e=ca_e, rho=rho, force=force,
-                       mean=mean, box_over_r=box_over_r)
+    # rho None: the case's own default (the case checks a value it is given)
+    extra = {} if rho is None else {"rho": rho}
+    scene = case.scene(int(round(nx)), S=S, R=R, ca_e=ca_e, force=force, mean=mean,
+                       box_over_r=box_over_r, **extra)
     m = scene.meta
     theory = case.theory(m)
     sim = Simulation(scene, threads=1)

@@ -139,6 +139,9 @@ def test_the_running_traction_starts_from_the_static_one_and_follows_the_run():
     assert rows[2]["step"] > rows[1]["step"] > 0
     # the flow has moved the particles, so the fit has moved too, and D_N is no longer 0
     assert rows[2]["a2"] != rows[0]["a2"] and rows[2]["D_N"] != 0.0
+    # without a density the run takes the case's own (the paper's 1000 kg m-3)
+    default = bench.running(2, 3.0, 2.2, 2.0, 2.0, 0.002, box_over_r=8.0, records=1)
+    assert [r["rho"] for r in default] == [1000.0, 1000.0]
 
 
 def test_the_stokes_response_to_a_mode2_force_layer_is_the_exact_one():
