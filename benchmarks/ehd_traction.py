@@ -180,9 +180,9 @@ def main(argv=None):
     if any(not r > 1.0 for r in a.r_dx):
         raise SystemExit(f"--r-dx must be > 1 (particles per drop radius), got {a.r_dx}")
     if a.mean not in ("laminate", "harmonic", "path", "arithmetic") or any(
-            f not in ("stress", "product", "pair") for f in a.force):
+            f not in ("stress", "product", "pair", "traction") for f in a.force):
         raise SystemExit(f"--mean must be laminate, harmonic, path or arithmetic and --force "
-                         f"stress, product or pair, got {a.mean!r}, {a.force}")
+                         f"stress, product, pair or traction, got {a.mean!r}, {a.force}")
     for dim in a.dim:
         if dim not in (2, 3):
             raise SystemExit(f"--dim must be 2 or 3, got {dim}")

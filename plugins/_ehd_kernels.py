@@ -155,3 +155,157 @@ def pair_force(offsets, j, rx, ry, rz, w, f, vol, binv, e, q, eps, phase, n_flui
         force[i, 1] = hq * (e[i, 1] + my) - 0.5 * cy
         if three:
             force[i, 2] = hq * (e[i, 2] + mz) - 0.5 * cz
+
+
+# ---- force="traction": the sharp interface's traction, spread like CSF ---------------------
+
+@nb.njit(cache=True, inline="always")
+def _solve_small(m00, m01, m02, m11, m12, m22, g0, g1, g2, three):
+    """``x = M^-1 g`` for a symmetric 2x2 (``three`` False: the ``*2`` entries unused) or
+    3x3 ``M`` by cofactors; ``ok`` False where ``M`` is near singular (its determinant
+    below 1e-3 of that of ``M``'s mean diagonal times the identity)."""
+    if three:
+        c00 = m11 * m22 - m12 * m12
+        c01 = m02 * m12 - m01 * m22
+        c02 = m01 * m12 - m02 * m11
+        c11 = m00 * m22 - m02 * m02
+        c12 = m01 * m02 - m00 * m12
+        c22 = m00 * m11 - m01 * m01
+        det = m00 * c00 + m01 * c01 + m02 * c02
+        tr = (m00 + m11 + m22) / 3.0
+        if not abs(det) > 1e-3 * tr * tr * tr:
+            return False, 0.0, 0.0, 0.0
+        return (True, (c00 * g0 + c01 * g1 + c02 * g2) / det,
+                (c01 * g0 + c11 * g1 + c12 * g2) / det, (c02 * g0 + c12 * g1 + c22 * g2) / det)
+    det = m00 * m11 - m01 * m01
+    tr = 0.5 * (m00 + m11)
+    if not abs(det) > 1e-3 * tr * tr:
+        return False, 0.0, 0.0, 0.0
+    return True, (m11 * g0 - m01 * g1) / det, (m00 * g1 - m01 * g0) / det, 0.0
+
+
+@nb.njit(parallel=True, cache=True)
+def one_sided_field(offsets, j, rx, ry, rz, f, vol, phase, phi, n_fluid, band, e_all, out):
+    """``out_i = -grad phi`` at the ``band`` particles from the fluid neighbours of their
+    own fluid only, corrected with the moment matrix of those neighbours, so that it is
+    exact for a potential linear on that side whatever the other side does (the
+    potential has a kink at the interface, and a gradient over both sides averages the
+    two slopes). Off the band, and where the own-side neighbours are too few or too
+    one-sided to span the space, ``out_i = e_all_i`` (the field over every neighbour)."""
+    three = rz.ndim == 1
+    dim = 3 if three else 2
+    for i in nb.prange(n_fluid):
+        ok = False
+        x0 = x1 = x2 = 0.0
+        if band[i]:
+            m00 = m01 = m02 = m11 = m12 = m22 = 0.0
+            g0 = g1 = g2 = 0.0
+            pi = phase[i]
+            for k in range(offsets[i], offsets[i + 1]):
+                jj = j[k]
+                if jj >= n_fluid or phase[jj] != pi:
+                    continue
+                # r = x_i - x_j; the moment matrix of (x_j - x_i) against grad W
+                s = vol[jj] * f[k]
+                a = rx[k]
+                b = ry[k]
+                du = s * (phi[jj] - phi[i])
+                m00 -= s * a * a
+                m01 -= s * a * b
+                m11 -= s * b * b
+                g0 += du * a
+                g1 += du * b
+                if three:
+                    c = rz[k]
+                    m02 -= s * a * c
+                    m12 -= s * b * c
+                    m22 -= s * c * c
+                    g2 += du * c
+            ok, x0, x1, x2 = _solve_small(m00, m01, m02, m11, m12, m22, g0, g1, g2, three)
+        if ok:
+            out[i, 0] = -x0
+            out[i, 1] = -x1
+            if three:
+                out[i, 2] = -x2
+        else:
+            for a in range(dim):
+                out[i, a] = e_all[i, a]
+
+
+@nb.njit(parallel=True, cache=True)
+def carry_field(offsets, j, w, vol, has, n_fluid, band, e, out, has_out):
+    """Each ``band`` particle without a value (``has`` False) takes the kernel-weighted mean
+    of the values ``e`` of its fluid neighbours that have one (and then has one); the rest
+    keep theirs. Used to give the continuous fluid's band the dispersed fluid's field."""
+    dim = e.shape[1]
+    for i in nb.prange(n_fluid):
+        for a in range(dim):
+            out[i, a] = e[i, a]
+        has_out[i] = has[i]
+        if has[i] or not band[i]:
+            continue
+        sw = 0.0
+        s0 = s1 = s2 = 0.0
+        for k in range(offsets[i], offsets[i + 1]):
+            jj = j[k]
+            if jj >= n_fluid or not has[jj]:
+                continue
+            vw = vol[jj] * w[k]
+            sw += vw
+            s0 += vw * e[jj, 0]
+            s1 += vw * e[jj, 1]
+            if dim == 3:
+                s2 += vw * e[jj, 2]
+        if sw > 0.0:
+            out[i, 0] = s0 / sw
+            out[i, 1] = s1 / sw
+            if dim == 3:
+                out[i, 2] = s2 / sw
+            has_out[i] = True
+
+
+@nb.njit(parallel=True, cache=True)
+def interface_traction(e, inner, grad_c, n_fluid, eps_in, eps_out, sig_in, sig_out,
+                       t_normal, tangential):
+    """The traction of a sharp interface from one side's field ``e`` (the dispersed side's
+    where ``inner``, else the continuous side's) and the jump conditions of the
+    quasi-static leaky dielectric (``E_t`` continuous, ``sigma E_n`` continuous), with the
+    outward normal ``n = -grad C / |grad C|`` (``C`` 1 in the dispersed fluid):
+
+        t_n = (eps_out E_n,out^2 - eps_in E_n,in^2) / 2 - (eps_out - eps_in) E_t^2 / 2
+        t_t = (eps_out E_n,out - eps_in E_n,in) E_t          (the surface charge times E_t)
+
+    ``t_normal_i = t_n`` (N m-2, positive outwards) and ``tangential_i = t_t |grad C|``
+    (N m-3); the whole traction spread over the band is the force density ``tangential -
+    t_n grad C``. Both zero where ``grad C`` is."""
+    dim = grad_c.shape[1]
+    for i in nb.prange(n_fluid):
+        g2 = 0.0
+        for a in range(dim):
+            g2 += grad_c[i, a] * grad_c[i, a]
+        if g2 == 0.0:
+            t_normal[i] = 0.0
+            for a in range(dim):
+                tangential[i, a] = 0.0
+            continue
+        gl = np.sqrt(g2)
+        en = 0.0
+        for a in range(dim):
+            en -= e[i, a] * grad_c[i, a] / gl
+        et2 = 0.0
+        for a in range(dim):
+            et = e[i, a] + en * grad_c[i, a] / gl
+            et2 += et * et
+        if inner[i]:
+            en_in = en
+            en_out = en * sig_in / sig_out
+        else:
+            en_out = en
+            en_in = en * sig_out / sig_in
+        tn = 0.5 * (eps_out * en_out * en_out - eps_in * en_in * en_in) \
+            - 0.5 * (eps_out - eps_in) * et2
+        t_normal[i] = tn
+        qs = eps_out * en_out - eps_in * en_in
+        for a in range(dim):
+            et = e[i, a] + en * grad_c[i, a] / gl
+            tangential[i, a] = qs * et * gl

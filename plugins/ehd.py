@@ -23,7 +23,9 @@ Every step, at the positions ``x^n`` and before the forces:
    meets the mean of its own and the other side's field, the permittivity's jump the
    product ``E_i . E_j`` of the two sides' fields), which over a planar band sums to the
    jump of the Maxwell stress however the band splits the charge. Each is added as
-   ``f / rho``.
+   ``f / rho``. Or, with ``force="traction"`` (two fluids), the traction of a sharp
+   interface, spread over the band by the colour gradient as CSF spreads ``gamma kappa``
+   (below, "The traction form").
 
 Why the divergence form is the default. The two are equal in the continuum, not
 discretely: across an interface the normal field jumps by ``sigma_out / sigma_in`` while
@@ -105,6 +107,31 @@ of the charge operator as they do from the potential's, which is exact for the p
 layers between insulating side walls, nx = 40: the particles next to the walls carry 30 %
 less charge, the total is 2 % low; with periodic sides it is 0.3 % low).
 
+The traction form (``force="traction"``). The three forms above take the two sides' normal
+stresses each from its own smeared field, and (2.2, 2)'s deformation is their small
+difference. This one evaluates the sharp interface's traction at each particle of the band
+from one side's field alone and the jump conditions of this model (``E_t`` continuous,
+``sigma E_n`` continuous: the instantaneous charge relaxation of step 1), so the two sides
+cannot err apart: ``t_n = (eps_out E_n,out^2 - eps_in E_n,in^2) / 2 - (eps_out - eps_in)
+E_t^2 / 2`` and ``t_t = (eps_out E_n,out - eps_in E_n,in) E_t`` with the outward normal
+``-grad C / |grad C|`` (``C`` the Shepard colour of the dispersed fluid). The field is
+the corrected gradient of ``phi`` over the particle's own fluid only, with that
+neighbourhood's own moment matrix (:func:`._ehd_kernels.one_sided_field`: exact for a
+potential linear on that side, where a gradient over both sides averages two slopes); the
+continuous fluid's band takes the dispersed side's, carried from its dispersed neighbours
+(:func:`._ehd_kernels.carry_field`), because the inner field of a drop is smooth (uniform
+for a circle or an ellipse) where the outer one falls off over r. The force density is
+``t_t |grad C| - t_n grad C``; with a balanced scheme its normal part goes to the
+projection as the interfacial potential ``(-t_n, C)``, exactly as CSF's ``(gamma kappa, C)``
+does, and only the tangential part is added in ``sph_forces``. Over a planar interface
+in a normal or an oblique field (potential exact) its column sum is the Maxwell stress
+jump to the lattice's partition-of-unity error (tests). On the drop at rest (16 r box,
+r = 6 dx, ``mean="path"``) it carries 1.14 / 1.15 / 1.09 of the sharp normal P2 traction
+for (S, R) = (3, 3) / (2.2, 2) / (0.5, 3) where the stress form carries 0.69 / 0.38 / 0.95:
+one relative error for every pair, set by the field next to the interface (the one-sided
+field in the first row inside the poles reads 1.08 of E_in at 6 dx, 1.05 at 12 dx), not
+by a cancellation. Measured on the ``ehd-drop`` set: README, "The traction form".
+
 In 3D the same steps run on ``(n, 3)`` arrays, the stress with its six components; the
 deformation is measured along the field axis against the mean of the two across it, and
 the circulation as the azimuthal vorticity over the drop's half on the +axis side.
@@ -141,8 +168,11 @@ from sphframe.timestep import interface_density
 
 from ._ehd_kernels import (
     add_force_density,
+    carry_field,
     electric_acceleration,
+    interface_traction,
     maxwell_stress,
+    one_sided_field,
     pair_force,
     stress_force,
     stress_index,
@@ -153,7 +183,7 @@ SIDES = sides_for(3)
 
 MEANS = ("harmonic", "path", "arithmetic", "laminate")
 #: the discrete forms of the electric force (see :class:`EHD`)
-FORCES = ("stress", "product", "pair")
+FORCES = ("stress", "product", "pair", "traction")
 #: the potential's mirror keeps a fluid particle at least this far (in dx) from an
 #: electrode's plane (an elliptic solve has no stiffness to bound)
 MIRROR_FLOOR = 0.1
@@ -181,8 +211,9 @@ class EHD(Plugin):
     across the interface, parallel along it), ``"harmonic"`` (paper), ``"path"`` or
     ``"arithmetic"``; ``rtol``: relative tolerance of the potential solve;
     ``force``: ``"stress"`` (divergence of the Maxwell stress, default), ``"product"``
-    (eq. 17) or ``"pair"`` (eq. 17 with its products taken across the interface pairs; see
-    the module docstring for what each gets right).
+    (eq. 17), ``"pair"`` (eq. 17 with its products taken across the interface pairs) or
+    ``"traction"`` (the sharp interface's traction from one side's field and the jump
+    conditions; two fluids only); see the module docstring for what each gets right.
     """
 
     name = "ehd"
@@ -207,9 +238,10 @@ class EHD(Plugin):
         self.rtol = check_number("ehd", "rtol", rtol, lo=1e-14, hi=1e-2)
         if force not in FORCES:
             raise ValueError(f"ehd: force must be 'stress' (divergence of the Maxwell stress, "
-                             f"eq. 14), 'product' (q E - E^2 grad(eps) / 2, eq. 17) or 'pair' "
-                             f"(eq. 17 with its products taken per interface pair), got "
-                             f"{force!r}")
+                             f"eq. 14), 'product' (q E - E^2 grad(eps) / 2, eq. 17), 'pair' "
+                             f"(eq. 17 with its products taken per interface pair) or "
+                             f"'traction' (the sharp interface's traction from one side's "
+                             f"field and the jump conditions), got {force!r}")
         self.force = force
         axes = {SIDE_AXIS[s][0] for s in self.potential}
         #: the axis of the applied field (None when electrodes sit on both axes)
@@ -235,6 +267,11 @@ class EHD(Plugin):
                 if getattr(f, prop) is None:
                     raise ValueError(f"ehd: Fluid '{f.name}' has no {prop}; give every fluid a "
                                      f"{prop} > 0 ({unit}) in a scene with the ehd plugin")
+        if self.force == "traction" and len(scene.fluids) != 2:
+            raise ValueError(f"ehd: force='traction' takes the jump conditions between two "
+                             f"fluids (a bulk and a dispersed one); this scene has "
+                             f"{len(scene.fluids)} ({', '.join(f.name for f in scene.fluids)}): "
+                             f"use force='stress'")
 
     @hookimpl
     def sph_boundary_conditions(self, scene):
@@ -258,7 +295,7 @@ class EHD(Plugin):
         ]
 
     @hookimpl
-    def sph_configure(self, scene, state):
+    def sph_configure(self, scene, state, scheme):
         nf, n = state.n_fluid, state.n
         eps = np.array([f.eps for f in scene.fluids])
         sig = np.array([f.sigma for f in scene.fluids])
@@ -286,10 +323,26 @@ class EHD(Plugin):
         self._dispersed = scene.dispersed
         self._eps_max = float(eps.max())
         self._rho_mean = interface_density(scene)
-        if self.mean == "laminate":
+        if self.mean == "laminate" or self.force == "traction":
             self._lam_c = np.zeros(n)
             self._lam_col = np.zeros(n)
             self._lam_gc = np.zeros((nf, dim))
+        if self.force == "traction":
+            inner = next(k for k, f in enumerate(scene.fluids) if f.region is not None)
+            self._sides = (eps[inner], eps[bulk], sig[inner], sig[bulk])
+            # the normal traction goes into the projection as an interfacial potential
+            # (as CSF's gamma kappa does) where the scheme takes one
+            self._balanced = getattr(scheme, "balanced_forces", True)
+            self._e_own = np.zeros((nf, dim))
+            self._e_side = np.zeros((nf, dim))
+            self._has = np.zeros(nf, dtype=np.bool_)
+            self._has2 = np.zeros(nf, dtype=np.bool_)
+            self._band = np.zeros(nf, dtype=np.bool_)
+            self._disp = np.zeros(nf, dtype=np.bool_)
+            self._t_normal = np.zeros(n)
+            self._t_phi = np.zeros(n)
+            self._t_tan = np.zeros((nf, dim))
+            self._t_col = np.zeros(n)
 
     # ---- every step ------------------------------------------------------------------
     def _coefficients(self, state, nbrs, prop, out):
@@ -309,7 +362,7 @@ class EHD(Plugin):
         nf = state.n_fluid
         if self._multi and self.mean == "path":
             op.interface_distance(state, nbrs, state.phase, self._dist)
-        if self._multi and self.mean == "laminate":
+        if self._multi and (self.mean == "laminate" or self.force == "traction"):
             self._lam_c[:nf] = self._dispersed[state.phase[:nf]]
             op.shepard(state, nbrs, self._lam_c, self._lam_col)
             op.gradient(state, nbrs, self._lam_col, self._lam_gc)
@@ -328,6 +381,9 @@ class EHD(Plugin):
     @hookimpl
     def sph_forces(self, state, nbrs, acc):
         nf = state.n_fluid
+        if self.force == "traction":
+            self._traction(state, nbrs, acc)
+            return
         if self.force == "stress":
             fe = state["electric_force"]
             t = self._stress
@@ -345,6 +401,46 @@ class EHD(Plugin):
             return
         electric_acceleration(state["E"], state["q"], self._geps, state.rho, nf, acc,
                               state["electric_force"])
+
+    def _traction(self, state, nbrs, acc):
+        """``force="traction"``: each band particle's field from its own fluid's side, the
+        continuous fluid's band given the dispersed side's (carried over from its
+        dispersed neighbours, then once more to the band's outer rows), and the traction
+        of the sharp interface from that field and the jump conditions, spread by the
+        colour gradient of the step's start (``_lam_gc``, from ``sph_auxiliary``)."""
+        nf = state.n_fluid
+        gc = self._lam_gc
+        fe = state["electric_force"]
+        if not self._multi:
+            fe[:nf] = 0.0                   # one fluid, or two alike: no interface force
+            self._t_normal[:] = 0.0
+            return
+        band = np.any(gc != 0.0, axis=1, out=self._band)
+        disp = np.greater(self._lam_c[:nf], 0.5, out=self._disp)
+        one_sided_field(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
+                        state.phase, state["phi"], nf, band, state["E"], self._e_own)
+        # two passes: the rows next to the dispersed fluid, then the band's outer rows
+        # (|grad C| reaches two supports out, the dispersed neighbours one)
+        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, disp, nf, band, self._e_own,
+                    self._e_side, self._has)
+        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, self._has, nf, band,
+                    self._e_side, self._e_own, self._has2)
+        eps_in, eps_out, sig_in, sig_out = self._sides
+        interface_traction(self._e_own, self._has2, gc, nf, eps_in, eps_out, sig_in, sig_out,
+                           self._t_normal, self._t_tan)
+        np.multiply(self._t_normal[:nf, None], gc, out=fe[:nf])
+        np.subtract(self._t_tan, fe[:nf], out=fe[:nf])        # the whole traction
+        add_force_density(self._t_tan if self._balanced else fe, state.rho, nf, acc)
+
+    @hookimpl
+    def sph_interfacial_potentials(self, state, nbrs):
+        if self.force != "traction" or not self._balanced or not self._multi:
+            return None
+        # the normal traction as the potential -t_n of the colour at the projection's
+        # positions (the force -t_n grad C), balanced by the pressure like CSF's gamma kappa
+        op.shepard(state, nbrs, self._lam_c, self._t_col)
+        np.negative(self._t_normal, out=self._t_phi)
+        return [(self._t_phi, self._t_col)]
 
     @hookimpl
     def sph_dt_limit(self, state):

@@ -189,7 +189,7 @@ def test_a_released_ellipse_oscillates_near_rayleighs_frequency():
 @pytest.mark.parametrize("name, args, needle", [
     ("ehd_traction", ["--r-dx", "0.5"], "--r-dx must be > 1"),
     ("ehd_traction", ["--S", "-1"], "--S must be > 0"),
-    ("ehd_traction", ["--force", "jump"], "--force stress, product or pair"),
+    ("ehd_traction", ["--force", "jump"], "--force stress, product, pair or traction"),
     ("ehd_traction", ["--run", "0"], "with --run: T must be > 0"),
     ("ehd_traction", ["--run", "0.1", "--rho", "-1"], "with --run: T must be > 0"),
     ("ehd_traction", ["--run", "0.1", "--r-dx", "6.3"], "whole number of particles"),

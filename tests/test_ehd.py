@@ -11,13 +11,14 @@ from sphframe.plugins import EHD, Periodic, Walls
 L = 1.0
 
 
-def layered(mean, nx=40, s_bot=1.0, s_top=10.0, periodic=True, eps=(1.0, 1.0)):
+def layered(mean, nx=40, s_bot=1.0, s_top=10.0, periodic=True, eps=(1.0, 1.0),
+            force="stress"):
     bnd = ([Walls(bottom="no-slip", top="no-slip"), Periodic("x")] if periodic
            else [Walls()])
     sc = Scene(domain=Box(L, L), dx=L / nx,
                fluids=[Fluid("top", rho=1.0, eps=eps[1], sigma=s_top),
                        Fluid("bottom", rho=1.0, eps=eps[0], sigma=s_bot, region=Box(L, L / 2))],
-               physics=[EHD(potential={"bottom": 0.0, "top": 1.0}, mean=mean)],
+               physics=[EHD(potential={"bottom": 0.0, "top": 1.0}, mean=mean, force=force)],
                boundaries=bnd, shifting=False, dt_max=1e-3)
     sim = Simulation(sc)
     st = sim.state
@@ -279,7 +280,7 @@ def test_force_over_a_planar_interface_is_the_maxwell_stress_jump(eps):
 
 
 def test_force_kind_is_checked():
-    with pytest.raises(ValueError, match="force must be .stress.*or .pair."):
+    with pytest.raises(ValueError, match="force must be .stress.*or .traction."):
         EHD(potential={"bottom": 0.0, "top": 1.0}, force="maxwell")
     # the case's --param force reaches the same check at scene construction
     from sphframe import cases
@@ -434,3 +435,116 @@ def test_the_case_density_sets_the_laplace_number_and_is_checked():
     assert case.t_end(case.scene(24)) == pytest.approx(0.4)
     assert case.t_end(case.scene(24, rho=200.0)) == pytest.approx(0.15)
     assert case.t_end(case.scene(24, rho=500.0)) == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("eps", [(1.0, 1.0), (2.0, 1.0), (0.5, 3.0)])
+def test_traction_over_a_planar_interface_is_the_sharp_jump(eps):
+    """``force="traction"`` in a normal field across a planar interface (the potential
+    exact with the path mean): each band particle's one-sided field is its layer's, the
+    traction ``(eps_B E_B^2 - eps_A E_A^2) / 2`` follows from it and sigma E_n continuous,
+    and the force summed over a column is that jump to the lattice's partition-of-unity
+    error; nothing acts away from the interface."""
+    sim, exact, flux = layered("path", eps=eps, force="traction")
+    st = sim.state
+    nf = st.n_fluid
+    acc = np.zeros((nf, 2))
+    sim.pm.hook.sph_forces(state=st, nbrs=sim.nbrs, acc=acc)
+    f = st["electric_force"][:nf]
+    y = st.x[:nf, 1]
+    e_bot, e_top = flux / 1.0, flux / 10.0
+    jump = 0.5 * (eps[1] * e_top**2 - eps[0] * e_bot**2)
+    assert float((f[:, 1] * st.vol[:nf]).sum()) / L == pytest.approx(jump, rel=5e-3)
+    assert np.abs(f[:, 0]).max() < 1e-6 * abs(jump) / st.dx
+    assert np.abs(f[np.abs(y - 0.5) > 0.15]).max() == 0.0
+
+
+def test_traction_of_an_oblique_field_is_both_components_of_the_stress_jump():
+    """A potential linear on each side of a planar interface with E_t continuous and
+    sigma E_n continuous (set, not solved; insulated box): the summed force over the middle
+    columns is ``T_B . n - T_A . n``, normal and tangential (the surface charge times E_t),
+    and the normal part is what the projection gets as the interfacial potential."""
+    sc = Scene(domain=Box(L, L), dx=L / 40,
+               fluids=[Fluid("top", rho=1.0, eps=1.0, sigma=1.0),
+                       Fluid("bottom", rho=1.0, eps=2.0, sigma=0.25, region=Box(L, L / 2))],
+               physics=[EHD(potential={"bottom": 0.0, "top": 1.0}, force="traction")],
+               boundaries=[Walls()], shifting=False, dt_max=1e-3)
+    sim = Simulation(sc)
+    st, nb = sim.state, sim.nbrs
+    nf = st.n_fluid
+    x, y = st.x[:nf, 0], st.x[:nf, 1]
+    below = st.phase[:nf] == 1
+    e_t, en_a = 0.4, 2.0
+    en_b = 0.25 * en_a                                   # sigma_A E_n,A = sigma_B E_n,B
+    st["phi"][:nf] = -(e_t * x + np.where(below, en_a, en_b) * (y - 0.5))
+    acc = np.zeros((nf, 2))
+    sim.pm.hook.sph_forces(state=st, nbrs=nb, acc=acc)
+    f = st["electric_force"][:nf]
+    mid = np.abs(x - 0.5) < 0.3
+    width = np.unique(np.floor(x[mid] / st.dx)).size * st.dx     # 24 columns
+
+    def t_n(ep, en):                                     # T . n, n = +y
+        return np.array([ep * e_t * en, 0.5 * ep * (en ** 2 - e_t ** 2)])
+
+    jump = t_n(1.0, en_b) - t_n(2.0, en_a)
+    total = (f[mid] * st.vol[:nf][mid, None]).sum(axis=0) / width
+    assert total == pytest.approx(jump, rel=5e-3)
+    # the normal part alone is -t_n grad C: the potential handed to the projection
+    ehd = next(p for p in sim.pm.get_plugins() if isinstance(p, EHD))
+    (phi, col), = ehd.sph_interfacial_potentials(state=st, nbrs=nb)
+    band = np.abs(y - 0.5) < 0.1
+    assert np.allclose(-phi[:nf][band & mid], jump[1], rtol=1e-9)
+
+
+def test_traction_needs_two_fluids():
+    sc = dict(domain=Box(L, L), dx=L / 20, boundaries=[Walls()], shifting=False,
+              physics=[EHD(potential={"bottom": 0.0, "top": 1.0}, force="traction")])
+    with pytest.raises(ValueError, match="force='traction' takes the jump conditions between "
+                                         "two fluids.*has 3"):
+        Scene(fluids=[Fluid("a", rho=1.0, eps=1.0, sigma=1.0),
+                      Fluid("b", rho=1.0, eps=2.0, sigma=1.0, region=Box(L, L / 3)),
+                      Fluid("c", rho=1.0, eps=3.0, sigma=1.0, region=Circle((0.5, 0.8), 0.1))],
+              **sc)
+
+
+def test_traction_over_a_planar_interface_in_3d():
+    """The planar normal-field test in 3D (periodic in x and z, electrodes top and bottom,
+    the potential exact with the path mean): the summed force per unit area is the sharp
+    jump ``(eps_B E_B^2 - eps_A E_A^2) / 2`` with ``sigma E_n`` continuous."""
+    from sphframe import Box as Box3
+
+    n = 16
+    s_bot, s_top, eps = 1.0, 4.0, (2.0, 1.0)
+    sc = Scene(domain=Box3(L, L, L), dx=L / n,
+               fluids=[Fluid("top", rho=1.0, eps=eps[1], sigma=s_top),
+                       Fluid("bottom", rho=1.0, eps=eps[0], sigma=s_bot,
+                             region=Box3(L, L / 2, L))],
+               physics=[EHD(potential={"bottom": 0.0, "top": 1.0}, force="traction",
+                            mean="path")],
+               boundaries=[Walls(bottom="no-slip", top="no-slip"), Periodic("x", "z")],
+               shifting=False, dt_max=1e-3)
+    sim = Simulation(sc)
+    st = sim.state
+    nf = st.n_fluid
+    sim.pm.hook.sph_forces(state=st, nbrs=sim.nbrs, acc=np.zeros((nf, 3)))
+    f = st["electric_force"][:nf]
+    flux = 1.0 / (0.5 / s_bot + 0.5 / s_top)
+    jump = 0.5 * (eps[1] * (flux / s_top) ** 2 - eps[0] * (flux / s_bot) ** 2)
+    total = (f * st.vol[:nf, None]).sum(axis=0) / (L * L)
+    assert total[1] == pytest.approx(jump, rel=5e-3)
+    assert np.abs(total[[0, 2]]).max() < 1e-6 * abs(jump)
+
+
+def test_traction_gets_the_sign_of_the_near_neutral_drop_where_the_stress_form_fails():
+    """(S, R, Ca_E) = (2.2, 2, 1) in the paper's 8 r box at r = 6 dx (nx 48), to the case's
+    steady window: the stress form reads D_N / D_F = -0.26 here; the traction form, whose
+    normal traction is one side's field put through the jump conditions (so the large
+    normal stresses of the two sides cannot err independently), reads 1.55 with Feng's
+    sign and the circulation's (25 December; at r = 12 dx in the 16 r box: 1.09)."""
+    from sphframe import cases
+
+    res = cases.get("ehd-drop").validate(48, cases=[(2.2, 2.0, 1.0)], force="traction",
+                                          mean="path", box_over_r=8.0)
+    row = res.extra["cases"][0]
+    assert row["sign_ok"] and row["circulation_ok"]
+    assert 1.0 < row["D_N"] / row["D_F"] < 2.0
+    assert abs(row["area_change"]) < 0.01

@@ -127,8 +127,9 @@ class EHDDrop(Case):
               "mean": Param(kind="any", help="interface mean: laminate (default), harmonic "
                                              "(paper), path or arithmetic"),
               "force": Param(kind="any", help="electric force: stress (div T, default), "
-                                              "product (eq. 17) or pair (eq. 17 across "
-                                              "the interface pairs)"),
+                                              "product (eq. 17), pair (eq. 17 across "
+                                              "the interface pairs) or traction (the sharp "
+                                              "interface's, from one side's field)"),
               **RELAXATION_PARAMS,
               "cases": Param(kind="sequence", help="(S, R, ca_e) triples for validate"),
               "box_over_r": Param(lo=4.0, hi=64.0, help="box side over drop radius (paper 8)"),
