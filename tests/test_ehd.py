@@ -257,15 +257,17 @@ def test_accuracy_keeps_the_case_defaults_beside_given_parameters(tmp_path, monk
     assert seen == [{"S": 0.5, "R": 3.0, "ca_e": 0.1, "mean": "path"}]
 
 
+@pytest.mark.parametrize("force", ["stress", "traction"])
 @pytest.mark.parametrize("eps", [(1.0, 1.0), (2.0, 1.0), (0.5, 3.0)])
-def test_force_over_a_planar_interface_is_the_maxwell_stress_jump(eps):
+def test_force_over_a_planar_interface_is_the_maxwell_stress_jump(eps, force):
     """Summed over a column across a planar interface (periodic in x, electrodes top and
     bottom), the electric force per unit width is the jump of the Maxwell stress
     ``T_yy = eps E_y^2 / 2`` between the two layers (eq. 14-15): the divergence form gets
     it to the lattice's partition-of-unity error (``psi dx^2 = 1.003`` at h = 1.6 dx: the
-    summed jump carries the factor ``V / dx^2``); away from the interface the force
-    vanishes."""
-    sim, exact, flux = layered("path", eps=eps)
+    summed jump carries the factor ``V / dx^2``), and so does the traction form (each band
+    particle's one-sided field is its layer's, and sigma E_n continuous gives the other
+    side's); away from the interface the force vanishes."""
+    sim, exact, flux = layered("path", eps=eps, force=force)
     st = sim.state
     nf = st.n_fluid
     acc = np.zeros((nf, 2))
@@ -435,27 +437,6 @@ def test_the_case_density_sets_the_laplace_number_and_is_checked():
     assert case.t_end(case.scene(24)) == pytest.approx(0.4)
     assert case.t_end(case.scene(24, rho=200.0)) == pytest.approx(0.15)
     assert case.t_end(case.scene(24, rho=500.0)) == pytest.approx(0.2)
-
-
-@pytest.mark.parametrize("eps", [(1.0, 1.0), (2.0, 1.0), (0.5, 3.0)])
-def test_traction_over_a_planar_interface_is_the_sharp_jump(eps):
-    """``force="traction"`` in a normal field across a planar interface (the potential
-    exact with the path mean): each band particle's one-sided field is its layer's, the
-    traction ``(eps_B E_B^2 - eps_A E_A^2) / 2`` follows from it and sigma E_n continuous,
-    and the force summed over a column is that jump to the lattice's partition-of-unity
-    error; nothing acts away from the interface."""
-    sim, exact, flux = layered("path", eps=eps, force="traction")
-    st = sim.state
-    nf = st.n_fluid
-    acc = np.zeros((nf, 2))
-    sim.pm.hook.sph_forces(state=st, nbrs=sim.nbrs, acc=acc)
-    f = st["electric_force"][:nf]
-    y = st.x[:nf, 1]
-    e_bot, e_top = flux / 1.0, flux / 10.0
-    jump = 0.5 * (eps[1] * e_top**2 - eps[0] * e_bot**2)
-    assert float((f[:, 1] * st.vol[:nf]).sum()) / L == pytest.approx(jump, rel=5e-3)
-    assert np.abs(f[:, 0]).max() < 1e-6 * abs(jump) / st.dx
-    assert np.abs(f[np.abs(y - 0.5) > 0.15]).max() == 0.0
 
 
 def test_traction_of_an_oblique_field_is_both_components_of_the_stress_jump():
