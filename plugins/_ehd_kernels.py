@@ -160,6 +160,15 @@ def pair_force(offsets, j, rx, ry, rz, w, f, vol, binv, e, q, eps, phase, n_flui
 # ---- force="traction": the sharp interface's traction, spread like CSF ---------------------
 
 @nb.njit(cache=True, inline="always")
+def _in_band(grad_c, i):
+    """Whether particle ``i`` is in the interface band: a colour gradient not zero."""
+    for a in range(grad_c.shape[1]):
+        if grad_c[i, a] != 0.0:
+            return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
 def _solve_small(m00, m01, m02, m11, m12, m22, g0, g1, g2, three):
     """``x = M^-1 g`` for a symmetric 2x2 (``three`` False: the ``*2`` entries unused) or
     3x3 ``M`` by cofactors; ``ok`` False where ``M`` is near singular (its determinant
@@ -185,9 +194,10 @@ def _solve_small(m00, m01, m02, m11, m12, m22, g0, g1, g2, three):
 
 
 @nb.njit(parallel=True, cache=True)
-def one_sided_field(offsets, j, rx, ry, rz, f, vol, phase, phi, n_fluid, band, e_all, out):
-    """``out_i = -grad phi`` at the ``band`` particles from the fluid neighbours of their
-    own fluid only, corrected with the moment matrix of those neighbours, so that it is
+def one_sided_field(offsets, j, rx, ry, rz, f, vol, phase, phi, n_fluid, grad_c, e_all, out):
+    """``out_i = -grad phi`` at the band particles (``grad_c`` not zero: the colour
+    gradient of the dispersed fluid) from the fluid neighbours of their own fluid only,
+    corrected with the moment matrix of those neighbours, so that it is
     exact for a potential linear on that side whatever the other side does (the
     potential has a kink at the interface, and a gradient over both sides averages the
     two slopes). Off the band, and where the own-side neighbours are too few or too
@@ -197,7 +207,7 @@ def one_sided_field(offsets, j, rx, ry, rz, f, vol, phase, phi, n_fluid, band, e
     for i in nb.prange(n_fluid):
         ok = False
         x0 = x1 = x2 = 0.0
-        if band[i]:
+        if _in_band(grad_c, i):
             m00 = m01 = m02 = m11 = m12 = m22 = 0.0
             g0 = g1 = g2 = 0.0
             pi = phase[i]
@@ -233,16 +243,17 @@ def one_sided_field(offsets, j, rx, ry, rz, f, vol, phase, phi, n_fluid, band, e
 
 
 @nb.njit(parallel=True, cache=True)
-def carry_field(offsets, j, w, vol, has, n_fluid, band, e, out, has_out):
-    """Each ``band`` particle without a value (``has`` False) takes the kernel-weighted mean
-    of the values ``e`` of its fluid neighbours that have one (and then has one); the rest
-    keep theirs. Used to give the continuous fluid's band the dispersed fluid's field."""
+def carry_field(offsets, j, w, vol, has, n_fluid, grad_c, e, out, has_out):
+    """Each band particle (``grad_c`` not zero) without a value (``has`` False) takes the
+    kernel-weighted mean of the values ``e`` of its fluid neighbours that have one (and then
+    has one); the rest keep theirs. Used to give the continuous fluid's band the dispersed
+    fluid's field."""
     dim = e.shape[1]
     for i in nb.prange(n_fluid):
         for a in range(dim):
             out[i, a] = e[i, a]
         has_out[i] = has[i]
-        if has[i] or not band[i]:
+        if has[i] or not _in_band(grad_c, i):
             continue
         sw = 0.0
         s0 = s1 = s2 = 0.0
@@ -266,7 +277,7 @@ def carry_field(offsets, j, w, vol, has, n_fluid, band, e, out, has_out):
 
 @nb.njit(parallel=True, cache=True)
 def interface_traction(e, inner, grad_c, n_fluid, eps_in, eps_out, sig_in, sig_out,
-                       t_normal, tangential):
+                       potential, tangential):
     """The traction of a sharp interface from one side's field ``e`` (the dispersed side's
     where ``inner``, else the continuous side's) and the jump conditions of the
     quasi-static leaky dielectric (``E_t`` continuous, ``sigma E_n`` continuous), with the
@@ -275,16 +286,17 @@ def interface_traction(e, inner, grad_c, n_fluid, eps_in, eps_out, sig_in, sig_o
         t_n = (eps_out E_n,out^2 - eps_in E_n,in^2) / 2 - (eps_out - eps_in) E_t^2 / 2
         t_t = (eps_out E_n,out - eps_in E_n,in) E_t          (the surface charge times E_t)
 
-    ``t_normal_i = t_n`` (N m-2, positive outwards) and ``tangential_i = t_t |grad C|``
-    (N m-3); the whole traction spread over the band is the force density ``tangential -
-    t_n grad C``. Both zero where ``grad C`` is."""
+    ``potential_i = -t_n`` (N m-2; ``t_n`` positive outwards), the interfacial potential
+    of the normal part (its force density is ``potential grad C``), and ``tangential_i =
+    t_t |grad C|`` (N m-3); the whole traction spread over the band is the force density
+    ``tangential + potential grad C``. Both zero where ``grad C`` is."""
     dim = grad_c.shape[1]
     for i in nb.prange(n_fluid):
         g2 = 0.0
         for a in range(dim):
             g2 += grad_c[i, a] * grad_c[i, a]
         if g2 == 0.0:
-            t_normal[i] = 0.0
+            potential[i] = 0.0
             for a in range(dim):
                 tangential[i, a] = 0.0
             continue
@@ -304,7 +316,7 @@ def interface_traction(e, inner, grad_c, n_fluid, eps_in, eps_out, sig_in, sig_o
             en_in = en * sig_out / sig_in
         tn = 0.5 * (eps_out * en_out * en_out - eps_in * en_in * en_in) \
             - 0.5 * (eps_out - eps_in) * et2
-        t_normal[i] = tn
+        potential[i] = -tn
         qs = eps_out * en_out - eps_in * en_in
         for a in range(dim):
             et = e[i, a] + en * grad_c[i, a] / gl

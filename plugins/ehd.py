@@ -337,9 +337,9 @@ class EHD(Plugin):
             self._e_side = np.zeros((nf, dim))
             self._has = np.zeros(nf, dtype=np.bool_)
             self._has2 = np.zeros(nf, dtype=np.bool_)
-            self._band = np.zeros(nf, dtype=np.bool_)
             self._disp = np.zeros(nf, dtype=np.bool_)
-            self._t_normal = np.zeros(n)
+            # the normal traction's interfacial potential -t_n (zero off the band and on
+            # the boundary particles: no value there)
             self._t_phi = np.zeros(n)
             self._t_tan = np.zeros((nf, dim))
             self._t_col = np.zeros(n)
@@ -413,23 +413,21 @@ class EHD(Plugin):
         fe = state["electric_force"]
         if not self._multi:
             fe[:nf] = 0.0                   # one fluid, or two alike: no interface force
-            self._t_normal[:] = 0.0
             return
-        band = np.any(gc != 0.0, axis=1, out=self._band)
         disp = np.greater(self._lam_c[:nf], 0.5, out=self._disp)
         one_sided_field(nbrs.offsets, nbrs.j, nbrs.rx, nbrs.ry, nbrs.rz, nbrs.f, state.vol,
-                        state.phase, state["phi"], nf, band, state["E"], self._e_own)
+                        state.phase, state["phi"], nf, gc, state["E"], self._e_own)
         # two passes: the rows next to the dispersed fluid, then the band's outer rows
         # (|grad C| reaches two supports out, the dispersed neighbours one)
-        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, disp, nf, band, self._e_own,
+        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, disp, nf, gc, self._e_own,
                     self._e_side, self._has)
-        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, self._has, nf, band,
+        carry_field(nbrs.offsets, nbrs.j, nbrs.w, state.vol, self._has, nf, gc,
                     self._e_side, self._e_own, self._has2)
         eps_in, eps_out, sig_in, sig_out = self._sides
         interface_traction(self._e_own, self._has2, gc, nf, eps_in, eps_out, sig_in, sig_out,
-                           self._t_normal, self._t_tan)
-        np.multiply(self._t_normal[:nf, None], gc, out=fe[:nf])
-        np.subtract(self._t_tan, fe[:nf], out=fe[:nf])        # the whole traction
+                           self._t_phi, self._t_tan)
+        np.multiply(self._t_phi[:nf, None], gc, out=fe[:nf])
+        fe[:nf] += self._t_tan                                 # the whole traction
         add_force_density(self._t_tan if self._balanced else fe, state.rho, nf, acc)
 
     @hookimpl
@@ -439,7 +437,6 @@ class EHD(Plugin):
         # the normal traction as the potential -t_n of the colour at the projection's
         # positions (the force -t_n grad C), balanced by the pressure like CSF's gamma kappa
         op.shepard(state, nbrs, self._lam_c, self._t_col)
-        np.negative(self._t_normal, out=self._t_phi)
         return [(self._t_phi, self._t_col)]
 
     @hookimpl
